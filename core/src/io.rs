@@ -1,0 +1,111 @@
+//! File helpers shared by every writer: outputs are written to a temporary file beside the
+//! target and renamed into place, so that a failure never leaves a half-written file.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use crate::{Error, Result};
+
+/// Writes `path` atomically: `write` fills a buffered temporary file in the same directory,
+/// which is renamed onto `path` only if `write` succeeds. On error the temporary file is
+/// removed and `path` is left untouched.
+///
+/// # Errors
+/// Any I/O error, or the error returned by `write`.
+pub fn write_atomic<F>(path: &Path, write: F) -> Result<()>
+where
+    F: FnOnce(&mut BufWriter<File>) -> Result<()>,
+{
+    let tmp = temp_path(path);
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    let result = (|| {
+        let file = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        let mut w = BufWriter::new(file);
+        write(&mut w)?;
+        w.flush().map_err(|e| Error::io(&tmp, e))?;
+        w.get_ref().sync_all().map_err(|e| Error::io(&tmp, e))?;
+        Ok(())
+    })();
+    match result {
+        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e)),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
+/// The temporary sibling used by [`write_atomic`]: `.<name>.tmp-<pid>`.
+fn temp_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".to_owned());
+    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+}
+
+/// Opens `path` for reading, mapping the error to one that names the file.
+///
+/// # Errors
+/// [`Error::Io`] when the file cannot be opened.
+pub fn open(path: &Path) -> Result<File> {
+    File::open(path).map_err(|e| Error::io(path, e))
+}
+
+/// Parses one numeric field, rejecting NaN and infinities, with an error naming file, line and
+/// field.
+///
+/// # Errors
+/// [`Error::Parse`] when `text` is not a finite number.
+pub fn parse_f64(text: &str, path: &Path, line: usize, field: &str) -> Result<f64> {
+    let v: f64 = text.trim().parse().map_err(|_| {
+        Error::parse(path, line, field, format!("`{}` is not a number", text.trim()))
+    })?;
+    if !v.is_finite() {
+        return Err(Error::parse(
+            path,
+            line,
+            field,
+            format!("`{}` is not finite", text.trim()),
+        ));
+    }
+    Ok(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failed_write_leaves_no_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("out.csv");
+        let err = write_atomic(&target, |w| {
+            w.write_all(b"partial").unwrap();
+            Err(Error::Config("boom".into()))
+        });
+        assert!(err.is_err());
+        assert!(!target.exists());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn successful_write_replaces_target() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("sub/out.csv");
+        write_atomic(&target, |w| w.write_all(b"x").map_err(|e| Error::io("t", e))).unwrap();
+        assert_eq!(std::fs::read(&target).unwrap(), b"x");
+    }
+
+    #[test]
+    fn parse_rejects_nan_and_text() {
+        let p = Path::new("f.csv");
+        assert!(parse_f64("1.5", p, 1, "t").is_ok());
+        let e = parse_f64("NaN", p, 3, "ax").unwrap_err().to_string();
+        assert!(e.contains("f.csv:3") && e.contains("ax"), "{e}");
+        assert!(parse_f64("abc", p, 2, "t").is_err());
+    }
+}

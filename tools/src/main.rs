@@ -1,0 +1,68 @@
+//! `reloc-pdr`: the command-line tool. Thin: each subcommand turns its arguments into a library
+//! configuration and calls the library; `main` only maps errors to exit codes.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod cmd;
+
+/// Visual relocalization enhanced pedestrian dead reckoning.
+#[derive(Debug, Parser)]
+#[command(name = "reloc-pdr", version, about)]
+struct Cli {
+    /// More log output (-v info, -vv debug, -vvv trace). Logs go to stderr.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the pipeline on a recorded walk (PDR; with --observations, fusion).
+    Run(cmd::run::Args),
+    /// Fit the Weinberg step-length coefficient K on a walk of known length.
+    Calibrate(cmd::calibrate::Args),
+    /// Evaluate trajectories against a reference: tables and plots.
+    Eval(cmd::eval::Args),
+    /// Replay a factor log through the incremental solver.
+    Fuse(cmd::fuse::Args),
+    /// Generate a synthetic scenario with ground truth.
+    Simulate(cmd::simulate::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.verbose);
+    let result = match cli.command {
+        Command::Run(args) => cmd::run::execute(args),
+        Command::Calibrate(args) => cmd::calibrate::execute(args),
+        Command::Eval(args) => cmd::eval::execute(args),
+        Command::Fuse(args) => cmd::fuse::execute(args),
+        Command::Simulate(args) => cmd::simulate::execute(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Quiet by default (warnings only); `-v` raises the level. `RUST_LOG` overrides.
+fn init_logging(verbose: u8) {
+    let level = match verbose {
+        0 => "warn",
+        1 => "info",
+        2 => "debug",
+        _ => "trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+}
