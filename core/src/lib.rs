@@ -7,6 +7,7 @@
 #![warn(clippy::unwrap_used)]
 
 pub mod error;
+pub mod imu;
 pub mod io;
 pub mod shared_data;
 pub mod trajectory;
