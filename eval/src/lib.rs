@@ -2,3 +2,5 @@
 //! synthetic scenarios with known ground truth.
 #![deny(missing_docs)]
 #![warn(clippy::unwrap_used)]
+
+pub mod synthetic;

@@ -1,0 +1,6 @@
+//! Synthetic scenarios with exact ground truth: a described world (walls, posters, doors, trees,
+//! vehicles, AprilTags, moving occluders, lighting), a pedestrian walking a route through it with a
+//! phone, the phone's IMU, and ray-cast camera images of a mapping capture and of the walk.
+//!
+//! Frames: the world frame is right-handed, z up, metres. Poses are named `world_from_phone`,
+//! `world_from_cam`; the camera frame is OpenCV/COLMAP's (x right, y down, z forward).
