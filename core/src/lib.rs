@@ -7,8 +7,10 @@
 #![warn(clippy::unwrap_used)]
 
 pub mod error;
+pub mod fusion;
 pub mod imu;
 pub mod io;
+pub mod pdr;
 pub mod shared_data;
 pub mod trajectory;
 

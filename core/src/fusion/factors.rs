@@ -1,0 +1,308 @@
+//! Factors of the chain-structured pose graphs, each linearised into whitened form.
+//!
+//! A factor with measurement `z`, prediction `h(x)` and sigmas `s` has the whitened residual
+//! `e = W (h(x) - z)` (`W = diag(1/s)`, possibly rotated) and the Jacobian `J = de/dx`; its cost
+//! is `rho(|e|)` ([`Kernel`]). Residuals are padded to [`MAX_RESIDUAL`] rows with zeros so that
+//! every factor of a model has the same linearised shape.
+//!
+//! Factors of the paper's model (state `x = [x, y]` per step, metres):
+//! - [`PositionFix`]: eq. 9, `e = (p - z) / s` (also the prior of the first fix).
+//! - [`Translation`]: eq. 8, `e = (p_b - p_a - d) / s`, `d` the PDR increment in the map frame.
+//!
+//! Factors of the heading model (state `x = [x, y, b]`, `b` the heading offset in radians that
+//! is added to the PDR heading after the PDR-to-map rotation):
+//! - [`PositionFix`] on the first two components.
+//! - [`YawFix`]: `e = wrap(h + b - yaw) / s_yaw`, `h` the step's PDR heading in the map frame.
+//! - [`HeadingStep`]: `e = [W R(-h) (p_b - p_a - S [cos(h + b_b), sin(h + b_b)]); (b_b - b_a)/s_b]`
+//!   with along-track/cross-track sigmas `W = diag(1/s_along, 1/s_cross)` in the nominal step
+//!   direction `h`, and a random walk of the offset (`s_b` per step, the gyro bias drift).
+
+use nalgebra::{SMatrix, SVector};
+
+use super::robust::Kernel;
+
+/// Rows of every linearised residual (the largest factor: a heading step).
+pub const MAX_RESIDUAL: usize = 3;
+
+/// A whitened residual, padded with zeros.
+pub type Residual = SVector<f64, MAX_RESIDUAL>;
+
+/// The linearisation of a unary factor at a point.
+#[derive(Debug, Clone, Copy)]
+pub struct UnaryLinear<const D: usize> {
+    /// Whitened residual at the point.
+    pub e: Residual,
+    /// Jacobian of `e` with respect to the state.
+    pub j: SMatrix<f64, MAX_RESIDUAL, D>,
+}
+
+/// The linearisation of a factor between consecutive states `a` (earlier) and `b`.
+#[derive(Debug, Clone, Copy)]
+pub struct BetweenLinear<const D: usize> {
+    /// Whitened residual at the point.
+    pub e: Residual,
+    /// Jacobian of `e` with respect to `a`.
+    pub ja: SMatrix<f64, MAX_RESIDUAL, D>,
+    /// Jacobian of `e` with respect to `b`.
+    pub jb: SMatrix<f64, MAX_RESIDUAL, D>,
+}
+
+/// A factor on one state.
+pub trait UnaryFactor<const D: usize>: Clone {
+    /// Whitened residual and Jacobian at `x`.
+    fn linearize(&self, x: &SVector<f64, D>) -> UnaryLinear<D>;
+    /// The robust kernel on the whitened residual norm.
+    fn kernel(&self) -> Kernel;
+    /// True when the residual is affine in the state (then relinearisation only updates the
+    /// robust weight).
+    fn is_linear(&self) -> bool;
+}
+
+/// A factor between consecutive states (never robust: the paper puts no kernel on PDR).
+pub trait BetweenFactor<const D: usize>: Clone {
+    /// Whitened residual and Jacobians at (`a`, `b`).
+    fn linearize(&self, a: &SVector<f64, D>, b: &SVector<f64, D>) -> BetweenLinear<D>;
+    /// The state `b` that zeroes the residual given `a` (initial value of a new node).
+    fn predict(&self, a: &SVector<f64, D>) -> SVector<f64, D>;
+    /// True when the residual is affine in the states.
+    fn is_linear(&self) -> bool;
+}
+
+/// Wraps an angle to `(-pi, pi]`.
+pub fn wrap_angle(a: f64) -> f64 {
+    let two_pi = std::f64::consts::TAU;
+    let mut r = a.rem_euclid(two_pi);
+    if r > std::f64::consts::PI {
+        r -= two_pi;
+    }
+    r
+}
+
+/// A horizontal position measurement of one state (eq. 9; also the prior).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PositionFix {
+    /// Measured map position, metres.
+    pub z: [f64; 2],
+    /// Standard deviations in map x and y, metres.
+    pub sigma: [f64; 2],
+    /// Robust kernel.
+    pub kernel: Kernel,
+}
+
+impl<const D: usize> UnaryFactor<D> for PositionFix {
+    fn linearize(&self, x: &SVector<f64, D>) -> UnaryLinear<D> {
+        let mut e = Residual::zeros();
+        let mut j = SMatrix::<f64, MAX_RESIDUAL, D>::zeros();
+        for k in 0..2 {
+            e[k] = (x[k] - self.z[k]) / self.sigma[k];
+            j[(k, k)] = 1.0 / self.sigma[k];
+        }
+        UnaryLinear { e, j }
+    }
+    fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+    fn is_linear(&self) -> bool {
+        true
+    }
+}
+
+/// The PDR increment between consecutive steps in the map frame (eq. 8), with a diagonal
+/// map-frame covariance (exactly what the factor log's `between2` row holds).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Translation {
+    /// Increment `p_b - p_a` in the map frame, metres.
+    pub d: [f64; 2],
+    /// Standard deviations in map x and y, metres.
+    pub sigma: [f64; 2],
+}
+
+impl BetweenFactor<2> for Translation {
+    fn linearize(&self, a: &SVector<f64, 2>, b: &SVector<f64, 2>) -> BetweenLinear<2> {
+        let mut e = Residual::zeros();
+        let mut ja = SMatrix::<f64, MAX_RESIDUAL, 2>::zeros();
+        let mut jb = SMatrix::<f64, MAX_RESIDUAL, 2>::zeros();
+        for k in 0..2 {
+            e[k] = (b[k] - a[k] - self.d[k]) / self.sigma[k];
+            ja[(k, k)] = -1.0 / self.sigma[k];
+            jb[(k, k)] = 1.0 / self.sigma[k];
+        }
+        BetweenLinear { e, ja, jb }
+    }
+    fn predict(&self, a: &SVector<f64, 2>) -> SVector<f64, 2> {
+        SVector::<f64, 2>::new(a[0] + self.d[0], a[1] + self.d[1])
+    }
+    fn is_linear(&self) -> bool {
+        true
+    }
+}
+
+/// A walking-direction measurement of one state of the heading model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct YawFix {
+    /// The step's PDR heading rotated into the map frame, radians.
+    pub heading: f64,
+    /// Measured walking direction in the map frame, radians.
+    pub yaw: f64,
+    /// Standard deviation, radians.
+    pub sigma: f64,
+    /// Robust kernel.
+    pub kernel: Kernel,
+}
+
+impl UnaryFactor<3> for YawFix {
+    fn linearize(&self, x: &SVector<f64, 3>) -> UnaryLinear<3> {
+        let mut e = Residual::zeros();
+        let mut j = SMatrix::<f64, MAX_RESIDUAL, 3>::zeros();
+        e[0] = wrap_angle(self.heading + x[2] - self.yaw) / self.sigma;
+        j[(0, 2)] = 1.0 / self.sigma;
+        UnaryLinear { e, j }
+    }
+    fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+    fn is_linear(&self) -> bool {
+        // Affine up to the 2*pi wrap, which is re-evaluated at every linearisation.
+        true
+    }
+}
+
+/// A unary factor of the heading model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HeadingUnary {
+    /// Position fix (or the position prior).
+    Position(PositionFix),
+    /// Walking-direction fix (or the offset prior).
+    Yaw(YawFix),
+}
+
+impl UnaryFactor<3> for HeadingUnary {
+    fn linearize(&self, x: &SVector<f64, 3>) -> UnaryLinear<3> {
+        match self {
+            HeadingUnary::Position(p) => UnaryFactor::<3>::linearize(p, x),
+            HeadingUnary::Yaw(y) => y.linearize(x),
+        }
+    }
+    fn kernel(&self) -> Kernel {
+        match self {
+            HeadingUnary::Position(p) => p.kernel,
+            HeadingUnary::Yaw(y) => y.kernel,
+        }
+    }
+    fn is_linear(&self) -> bool {
+        true
+    }
+}
+
+/// One PDR step of the heading model: length along the PDR heading corrected by the offset,
+/// and the random walk of the offset.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeadingStep {
+    /// Step length, metres.
+    pub length: f64,
+    /// The step's PDR heading rotated into the map frame, radians.
+    pub heading: f64,
+    /// Along-track standard deviation, metres.
+    pub sigma_along: f64,
+    /// Cross-track standard deviation, metres.
+    pub sigma_cross: f64,
+    /// Standard deviation of the offset change over this step, radians.
+    pub sigma_offset: f64,
+}
+
+impl BetweenFactor<3> for HeadingStep {
+    fn linearize(&self, a: &SVector<f64, 3>, b: &SVector<f64, 3>) -> BetweenLinear<3> {
+        let phi = self.heading + b[2];
+        let (s, c) = phi.sin_cos();
+        let (sh, ch) = self.heading.sin_cos();
+        // r = p_b - p_a - S [cos phi, sin phi]; whitened in the nominal along/cross frame.
+        let rx = b[0] - a[0] - self.length * c;
+        let ry = b[1] - a[1] - self.length * s;
+        // dr/db_offset = -S [-sin phi, cos phi]
+        let dx_db = self.length * s;
+        let dy_db = -self.length * c;
+        let rot = |x: f64, y: f64| (ch * x + sh * y, -sh * x + ch * y);
+        let (ra, rc) = rot(rx, ry);
+        let (da, dc) = rot(dx_db, dy_db);
+        let (ia, ic, io) = (
+            1.0 / self.sigma_along,
+            1.0 / self.sigma_cross,
+            1.0 / self.sigma_offset,
+        );
+        let mut e = Residual::zeros();
+        e[0] = ra * ia;
+        e[1] = rc * ic;
+        e[2] = (b[2] - a[2]) * io;
+        let mut ja = SMatrix::<f64, MAX_RESIDUAL, 3>::zeros();
+        let mut jb = SMatrix::<f64, MAX_RESIDUAL, 3>::zeros();
+        // d(rotated r)/d p_b = R(-h); d/d p_a = -R(-h).
+        jb[(0, 0)] = ch * ia;
+        jb[(0, 1)] = sh * ia;
+        jb[(1, 0)] = -sh * ic;
+        jb[(1, 1)] = ch * ic;
+        jb[(0, 2)] = da * ia;
+        jb[(1, 2)] = dc * ic;
+        jb[(2, 2)] = io;
+        for r in 0..2 {
+            for col in 0..2 {
+                ja[(r, col)] = -jb[(r, col)];
+            }
+        }
+        ja[(2, 2)] = -io;
+        BetweenLinear { e, ja, jb }
+    }
+    fn predict(&self, a: &SVector<f64, 3>) -> SVector<f64, 3> {
+        let phi = self.heading + a[2];
+        SVector::<f64, 3>::new(
+            a[0] + self.length * phi.cos(),
+            a[1] + self.length * phi.sin(),
+            a[2],
+        )
+    }
+    fn is_linear(&self) -> bool {
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The analytic Jacobians of the nonlinear heading step match finite differences.
+    #[test]
+    fn heading_step_jacobians_match_finite_differences() {
+        let f = HeadingStep {
+            length: 0.7,
+            heading: 0.9,
+            sigma_along: 0.05,
+            sigma_cross: 0.1,
+            sigma_offset: 0.01,
+        };
+        let a = SVector::<f64, 3>::new(1.0, 2.0, 0.03);
+        let b = SVector::<f64, 3>::new(1.5, 2.4, 0.05);
+        let lin = f.linearize(&a, &b);
+        let h = 1e-7;
+        for k in 0..3 {
+            let mut ap = a;
+            ap[k] += h;
+            let mut bp = b;
+            bp[k] += h;
+            let da = (f.linearize(&ap, &b).e - lin.e) / h;
+            let db = (f.linearize(&a, &bp).e - lin.e) / h;
+            for r in 0..3 {
+                assert!((da[r] - lin.ja[(r, k)]).abs() < 1e-4, "ja[{r},{k}]");
+                assert!((db[r] - lin.jb[(r, k)]).abs() < 1e-4, "jb[{r},{k}]");
+            }
+        }
+        let pred = f.predict(&a);
+        let zero = f.linearize(&a, &pred).e;
+        assert!(zero.norm() < 1e-9);
+    }
+
+    #[test]
+    fn wrap_angle_stays_in_range() {
+        assert!((wrap_angle(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
+        assert!((wrap_angle(-0.5) + 0.5).abs() < 1e-12);
+        assert!((wrap_angle(7.0) - (7.0 - std::f64::consts::TAU)).abs() < 1e-12);
+    }
+}
