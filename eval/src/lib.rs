@@ -3,4 +3,12 @@
 #![deny(missing_docs)]
 #![warn(clippy::unwrap_used)]
 
+pub mod align;
+pub mod associate;
+pub mod error;
+pub mod estimate;
+pub mod evaluate;
+pub mod metrics;
+pub mod reference;
+pub mod sync;
 pub mod synthetic;

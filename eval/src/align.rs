@@ -1,0 +1,355 @@
+//! Alignment of an estimate onto the reference: a similarity `ref_from_est`
+//! (`p_ref = s · R · p_est + t`) chosen by [`AlignMode`].
+//!
+//! - `none`: identity (the estimate is already in the reference frame).
+//! - `start`: for PDR in its own frame. Anchor time `t_a = max(first reference time, first
+//!   estimate time)`; the estimate at `t_a` is moved onto the reference at `t_a` (both
+//!   interpolated linearly in time), then rotated about z so that its displacement from `t_a` to
+//!   the first reference point at least [`MIN_HEADING_SEGMENT_M`] away from the anchor points
+//!   along the reference's displacement over the same interval (the first reference segment).
+//! - `se2` / `sim2`: least-squares rigid / similarity fit over all associated pairs in the
+//!   horizontal plane (Umeyama 1991), as evo's `-a` / `-as` restricted to 2-D; z is untouched.
+//! - `se3` / `sim3`: the same in 3-D, exactly evo's `-a` / `-as` (for TUM references).
+//!
+//! Umeyama: with means `μx, μy`, variance `σx² = 1/n Σ|x-μx|²` and covariance
+//! `Σxy = 1/n Σ (y-μy)(x-μx)ᵀ = U D Vᵀ`, `R = U S Vᵀ` with `S = diag(1, .., ±1)` (the sign making
+//! `R` a rotation, applied to the smallest singular value), `s = tr(D S) / σx²` (1 for rigid),
+//! `t = μy - s R μx`.
+
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::associate::{estimate_at, reference_at, Pair};
+use crate::estimate::EstimatePoint;
+use crate::reference::RefPoint;
+
+/// Minimum horizontal length of the first reference segment used by `start`, metres.
+pub const MIN_HEADING_SEGMENT_M: f64 = 1.0;
+/// Minimum horizontal displacement of the estimate over that segment, metres: below it the
+/// estimate has not moved and its heading is undefined.
+pub const MIN_ESTIMATE_DISPLACEMENT_M: f64 = 1e-6;
+
+/// How the estimate is aligned onto the reference.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum AlignMode {
+    /// No alignment.
+    #[default]
+    None,
+    /// Start position and first-segment heading (PDR in its own frame).
+    Start,
+    /// Horizontal rigid least-squares fit (evo `-a` in 2-D).
+    Se2,
+    /// Horizontal similarity least-squares fit (evo `-as` in 2-D).
+    Sim2,
+    /// 3-D rigid least-squares fit (evo `-a`).
+    Se3,
+    /// 3-D similarity least-squares fit (evo `-as`).
+    Sim3,
+}
+
+impl AlignMode {
+    /// The lower-case name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            AlignMode::None => "none",
+            AlignMode::Start => "start",
+            AlignMode::Se2 => "se2",
+            AlignMode::Sim2 => "sim2",
+            AlignMode::Se3 => "se3",
+            AlignMode::Sim3 => "sim3",
+        }
+    }
+
+    /// A one-line description for reports.
+    pub fn description(self) -> &'static str {
+        match self {
+            AlignMode::None => "no alignment",
+            AlignMode::Start => "start position and first-segment heading",
+            AlignMode::Se2 => "horizontal rigid Umeyama fit over all pairs",
+            AlignMode::Sim2 => "horizontal similarity Umeyama fit over all pairs",
+            AlignMode::Se3 => "3-D rigid Umeyama fit over all pairs",
+            AlignMode::Sim3 => "3-D similarity Umeyama fit over all pairs",
+        }
+    }
+}
+
+/// A similarity transform `ref_from_est`: `p_ref = scale · rotation · p_est + translation`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Similarity {
+    /// Rotation matrix (a proper rotation).
+    pub rotation: Matrix3<f64>,
+    /// Translation, metres.
+    pub translation: Vector3<f64>,
+    /// Scale factor (1 for rigid alignments).
+    pub scale: f64,
+    /// Planar transform: the rotation is about z and the scale applies to x, y only.
+    pub planar: bool,
+}
+
+impl Similarity {
+    /// The identity transform.
+    pub fn identity() -> Self {
+        Similarity {
+            rotation: Matrix3::identity(),
+            translation: Vector3::zeros(),
+            scale: 1.0,
+            planar: false,
+        }
+    }
+
+    /// Maps an estimate point into the reference frame.
+    pub fn apply(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        let q = self.rotation * p;
+        if self.planar {
+            Vector3::new(self.scale * q.x, self.scale * q.y, q.z) + self.translation
+        } else {
+            q * self.scale + self.translation
+        }
+    }
+
+    /// Rotation about z, degrees (the yaw of the rotation, exact for planar alignments).
+    pub fn yaw_deg(&self) -> f64 {
+        self.rotation[(1, 0)]
+            .atan2(self.rotation[(0, 0)])
+            .to_degrees()
+    }
+}
+
+/// Least-squares similarity (Umeyama) mapping `src` onto `dst`, in the first `dim` (2 or 3)
+/// coordinates; for `dim = 2` the z coordinate is left unchanged.
+///
+/// # Errors
+/// A message when the point sets differ in size, have fewer than 2 points, or the covariance is
+/// degenerate (rank < dim - 1, e.g. all points on a line in 3-D).
+pub fn umeyama(
+    src: &[Vector3<f64>],
+    dst: &[Vector3<f64>],
+    dim: usize,
+    with_scale: bool,
+) -> Result<Similarity, String> {
+    if src.len() != dst.len() || src.len() < 2 || !(2..=3).contains(&dim) {
+        return Err(format!(
+            "needs at least 2 pairs, got {}",
+            src.len().min(dst.len())
+        ));
+    }
+    let n = src.len() as f64;
+    let x = DMatrix::from_fn(dim, src.len(), |r, c| src[c][r]);
+    let y = DMatrix::from_fn(dim, dst.len(), |r, c| dst[c][r]);
+    let mean_x: DVector<f64> = x.column_mean();
+    let mean_y: DVector<f64> = y.column_mean();
+    let xc = DMatrix::from_fn(dim, src.len(), |r, c| x[(r, c)] - mean_x[r]);
+    let yc = DMatrix::from_fn(dim, dst.len(), |r, c| y[(r, c)] - mean_y[r]);
+    let sigma_x = xc.norm_squared() / n;
+    let cov = &yc * xc.transpose() / n;
+    let svd = cov.svd(true, true);
+    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
+        return Err("SVD failed".into());
+    };
+    let d = svd.singular_values;
+    if d.iter().filter(|&&s| s > f64::EPSILON).count() < dim - 1 {
+        return Err("degenerate covariance rank (points collinear or coincident)".into());
+    }
+    let mut s = DVector::from_element(dim, 1.0);
+    if u.determinant() * v_t.determinant() < 0.0 {
+        s[d.imin()] = -1.0;
+    }
+    let r = &u * DMatrix::from_diagonal(&s) * &v_t;
+    let scale = if with_scale {
+        if sigma_x <= 0.0 {
+            return Err("estimate points coincide: scale undefined".into());
+        }
+        d.component_mul(&s).sum() / sigma_x
+    } else {
+        1.0
+    };
+    let t = &mean_y - &r * &mean_x * scale;
+    let mut rotation = Matrix3::identity();
+    let mut translation = Vector3::zeros();
+    for i in 0..dim {
+        translation[i] = t[i];
+        for j in 0..dim {
+            rotation[(i, j)] = r[(i, j)];
+        }
+    }
+    Ok(Similarity {
+        rotation,
+        translation,
+        scale,
+        planar: dim == 2,
+    })
+}
+
+/// The `start` alignment (see the module documentation).
+///
+/// # Errors
+/// A message when the estimate and reference do not overlap in time, the reference never moves
+/// [`MIN_HEADING_SEGMENT_M`] from its anchor while the estimate runs, or the estimate does not move.
+pub fn start_alignment(
+    reference: &[RefPoint],
+    estimate: &[EstimatePoint],
+) -> Result<Similarity, String> {
+    let (Some(r0), Some(e0)) = (reference.first(), estimate.first()) else {
+        return Err("empty trajectory".into());
+    };
+    let t_a = r0.t.max(e0.t);
+    let (Some(ref_a), Some((est_a, _))) =
+        (reference_at(reference, t_a), estimate_at(estimate, t_a))
+    else {
+        return Err(format!("no common time at the anchor t = {t_a:.3} s"));
+    };
+    let horizontal = |v: Vector3<f64>| v.x.hypot(v.y);
+    let seg_end = reference
+        .iter()
+        .find(|p| p.t > t_a && horizontal(p.position() - ref_a) >= MIN_HEADING_SEGMENT_M)
+        .ok_or_else(|| {
+            format!("the reference never moves {MIN_HEADING_SEGMENT_M} m from its start")
+        })?;
+    let (est_b, _) = estimate_at(estimate, seg_end.t).ok_or_else(|| {
+        format!(
+            "the estimate ends before the end of the first reference segment (t = {:.3} s)",
+            seg_end.t
+        )
+    })?;
+    let d_ref = seg_end.position() - ref_a;
+    let d_est = est_b - est_a;
+    if horizontal(d_est) < MIN_ESTIMATE_DISPLACEMENT_M {
+        return Err("the estimate does not move over the first reference segment".into());
+    }
+    let yaw = d_ref.y.atan2(d_ref.x) - d_est.y.atan2(d_est.x);
+    let rotation = *Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).matrix();
+    Ok(Similarity {
+        rotation,
+        translation: ref_a - rotation * est_a,
+        scale: 1.0,
+        planar: true,
+    })
+}
+
+/// Computes the alignment `mode` from the associated pairs (least-squares modes) or from the
+/// trajectories themselves (`start`).
+///
+/// # Errors
+/// A message explaining why the alignment is not possible.
+pub fn fit_alignment(
+    mode: AlignMode,
+    pairs: &[Pair],
+    reference: &[RefPoint],
+    estimate: &[EstimatePoint],
+) -> Result<Similarity, String> {
+    let src: Vec<Vector3<f64>> = pairs.iter().map(|p| p.estimate).collect();
+    let dst: Vec<Vector3<f64>> = pairs.iter().map(|p| p.reference).collect();
+    match mode {
+        AlignMode::None => Ok(Similarity::identity()),
+        AlignMode::Start => start_alignment(reference, estimate),
+        AlignMode::Se2 => umeyama(&src, &dst, 2, false),
+        AlignMode::Sim2 => umeyama(&src, &dst, 2, true),
+        AlignMode::Se3 => umeyama(&src, &dst, 3, false),
+        AlignMode::Sim3 => umeyama(&src, &dst, 3, true),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cloud() -> Vec<Vector3<f64>> {
+        vec![
+            Vector3::new(0.0, 0.0, 0.0),
+            Vector3::new(4.0, 0.5, 0.2),
+            Vector3::new(5.0, 3.0, -0.1),
+            Vector3::new(1.0, 6.0, 0.4),
+            Vector3::new(-2.0, 2.0, 1.0),
+        ]
+    }
+
+    fn known() -> Similarity {
+        Similarity {
+            rotation: *Rotation3::from_euler_angles(0.2, -0.1, 0.7).matrix(),
+            translation: Vector3::new(3.0, -2.0, 0.5),
+            scale: 1.7,
+            planar: false,
+        }
+    }
+
+    fn assert_close(a: &Similarity, b: &Similarity) {
+        assert!((a.rotation - b.rotation).norm() < 1e-9, "{a:?} vs {b:?}");
+        assert!(
+            (a.translation - b.translation).norm() < 1e-9,
+            "{a:?} vs {b:?}"
+        );
+        assert!((a.scale - b.scale).abs() < 1e-9, "{a:?} vs {b:?}");
+    }
+
+    #[test]
+    fn sim3_and_se3_recover_known_transforms() {
+        let truth = known();
+        let dst: Vec<_> = cloud().iter().map(|p| truth.apply(p)).collect();
+        assert_close(&umeyama(&cloud(), &dst, 3, true).unwrap(), &truth);
+        let rigid = Similarity {
+            scale: 1.0,
+            ..truth
+        };
+        let dst: Vec<_> = cloud().iter().map(|p| rigid.apply(p)).collect();
+        assert_close(&umeyama(&cloud(), &dst, 3, false).unwrap(), &rigid);
+    }
+
+    #[test]
+    fn se2_and_sim2_recover_planar_transforms_and_keep_z() {
+        let planar = Similarity {
+            rotation: *Rotation3::from_axis_angle(&Vector3::z_axis(), -2.5).matrix(),
+            translation: Vector3::new(-7.0, 11.0, 0.0),
+            scale: 0.8,
+            planar: true,
+        };
+        let dst: Vec<_> = cloud().iter().map(|p| planar.apply(p)).collect();
+        assert_close(&umeyama(&cloud(), &dst, 2, true).unwrap(), &planar);
+        let rigid = Similarity {
+            scale: 1.0,
+            ..planar
+        };
+        let dst: Vec<_> = cloud().iter().map(|p| rigid.apply(p)).collect();
+        assert_close(&umeyama(&cloud(), &dst, 2, false).unwrap(), &rigid);
+    }
+
+    #[test]
+    fn degenerate_inputs_are_errors() {
+        let line: Vec<_> = (0..4).map(|k| Vector3::new(k as f64, 0.0, 0.0)).collect();
+        assert!(umeyama(&line, &line, 3, false).is_err());
+        assert!(umeyama(&line[..1], &line[..1], 2, false).is_err());
+    }
+
+    #[test]
+    fn start_alignment_places_and_rotates() {
+        // Estimate walks along +x from the origin; the reference walks along +y from (10, 5).
+        let est: Vec<_> = (0..5)
+            .map(|k| EstimatePoint {
+                t: 1.0 + k as f64,
+                position: Vector3::new(k as f64, 0.0, 0.0),
+                step: k,
+            })
+            .collect();
+        let refs = vec![
+            RefPoint {
+                t: 0.0,
+                x: 10.0,
+                y: 4.0,
+                z: None,
+                id: None,
+            },
+            RefPoint {
+                t: 5.0,
+                x: 10.0,
+                y: 8.0,
+                z: None,
+                id: None,
+            },
+        ];
+        let a = start_alignment(&refs, &est).unwrap();
+        assert!((a.yaw_deg() - 90.0).abs() < 1e-9);
+        // Anchor at t = 1: reference interpolated at (10, 4.8), estimate at the origin.
+        assert!((a.apply(&est[0].position) - Vector3::new(10.0, 4.8, 0.0)).norm() < 1e-12);
+        assert!((a.apply(&est[4].position) - Vector3::new(10.0, 8.8, 0.0)).norm() < 1e-12);
+    }
+}

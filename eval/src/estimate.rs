@@ -1,0 +1,151 @@
+//! Estimated trajectories to evaluate: a trajectory CSV written by `reloc-pdr run` (one row per
+//! detected step) or a TUM trajectory (any tool), detected from the first content line.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+
+use nalgebra::Vector3;
+use reloc_pdr_core::trajectory::{read_trajectory_csv, read_tum};
+
+use crate::error::{EvalError, Result};
+
+/// One timed estimated position.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatePoint {
+    /// Time, seconds (estimate clock).
+    pub t: f64,
+    /// Position, metres (z = 0 for planar PDR trajectories).
+    pub position: Vector3<f64>,
+    /// Detected step index (trajectory CSV), or the pose index (TUM).
+    pub step: usize,
+}
+
+/// The file format of an estimate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EstimateFormat {
+    /// Trajectory CSV `t,step,x,y,heading,step_length`.
+    TrajectoryCsv,
+    /// TUM `t tx ty tz qx qy qz qw`.
+    Tum,
+}
+
+/// An estimated trajectory with its label.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Estimate {
+    /// Label used in tables and legends.
+    pub label: String,
+    /// The file it was read from.
+    pub source: PathBuf,
+    /// The format it was read as.
+    pub format: EstimateFormat,
+    /// Points in time order.
+    pub points: Vec<EstimatePoint>,
+}
+
+impl Estimate {
+    /// Path length of the estimate (sum of the 3-D distances between consecutive points), metres.
+    pub fn distance(&self) -> f64 {
+        path_length(self.points.iter().map(|p| p.position))
+    }
+}
+
+/// Sum of the distances between consecutive points, metres.
+pub fn path_length(points: impl IntoIterator<Item = Vector3<f64>>) -> f64 {
+    let mut total = 0.0;
+    let mut prev: Option<Vector3<f64>> = None;
+    for p in points {
+        if let Some(q) = prev {
+            total += (p - q).norm();
+        }
+        prev = Some(p);
+    }
+    total
+}
+
+/// The default label of an estimate: its file stem.
+pub fn default_label(path: &Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| path.display().to_string())
+}
+
+/// Detects the estimate format: a first content line starting with `t,` is a trajectory CSV,
+/// anything else is read as TUM.
+///
+/// # Errors
+/// I/O errors; `Invalid` for an empty file.
+pub fn detect_estimate_format(path: &Path) -> Result<EstimateFormat> {
+    let reader = BufReader::new(reloc_pdr_core::io::open(path)?);
+    for line in reader.lines() {
+        let line = line.map_err(|e| EvalError::io(path, e))?;
+        let text = line.trim();
+        if text.is_empty() || text.starts_with('#') {
+            continue;
+        }
+        return Ok(if text.split(',').next().map(str::trim) == Some("t") {
+            EstimateFormat::TrajectoryCsv
+        } else {
+            EstimateFormat::Tum
+        });
+    }
+    Err(EvalError::invalid(path, "empty file"))
+}
+
+/// Reads an estimate (format detected), labelled `label` or by its file stem.
+///
+/// # Errors
+/// I/O and parse errors naming file, line and field.
+pub fn load_estimate(path: &Path, label: Option<String>) -> Result<Estimate> {
+    let format = detect_estimate_format(path)?;
+    let points = match format {
+        EstimateFormat::TrajectoryCsv => read_trajectory_csv(path)?
+            .iter()
+            .map(|s| EstimatePoint {
+                t: s.t,
+                position: Vector3::new(s.x, s.y, 0.0),
+                step: s.step,
+            })
+            .collect(),
+        EstimateFormat::Tum => read_tum(path)?
+            .iter()
+            .enumerate()
+            .map(|(k, p)| EstimatePoint {
+                t: p.t,
+                position: p.position,
+                step: k,
+            })
+            .collect(),
+    };
+    Ok(Estimate {
+        label: label.unwrap_or_else(|| default_label(path)),
+        source: path.to_path_buf(),
+        format,
+        points,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_both_formats_with_default_label() {
+        let dir = tempfile::tempdir().unwrap();
+        let csv = dir.path().join("pdr_walk.csv");
+        std::fs::write(
+            &csv,
+            "t,step,x,y,heading,step_length\n1,0,0.7,0,0,0.7\n2,1,1.4,0,0,0.7\n",
+        )
+        .unwrap();
+        let e = load_estimate(&csv, None).unwrap();
+        assert_eq!(e.label, "pdr_walk");
+        assert_eq!(e.format, EstimateFormat::TrajectoryCsv);
+        assert!((e.distance() - 0.7).abs() < 1e-12);
+        let tum = dir.path().join("est.tum");
+        std::fs::write(&tum, "# c\n1 0 0 0 0 0 0 1\n2 3 4 0 0 0 0 1\n").unwrap();
+        let e = load_estimate(&tum, Some("X".into())).unwrap();
+        assert_eq!((e.label.as_str(), e.format), ("X", EstimateFormat::Tum));
+        assert!((e.distance() - 5.0).abs() < 1e-12);
+        assert_eq!(e.points[1].step, 1);
+    }
+}
