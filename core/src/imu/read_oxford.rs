@@ -1,0 +1,181 @@
+//! The Oxford Step Counter dataset CSVs (Samsung S6, ~100 Hz): header-less comma rows with an
+//! integer nanosecond timestamp (device boot clock) first, accelerometer only (m/s² including
+//! gravity; no gyroscope, so heading is unavailable). Two layouts, told apart by the column
+//! count of the first row:
+//! - 7 columns, the user walks: `timestamp_ns,accx,accy,accz,steps_app,steps_groundtruth,steps_hw`
+//!   (cumulative step counts, not read here);
+//! - 5 columns, the `optimisation/*/accelerometer.csv` files: `ts_ns,accuracy,x,y,z`.
+//!
+//! Times become seconds since the first row (integer arithmetic, so no precision is lost). A row
+//! whose timestamp equals the previous one is dropped (counted in a warning); one going
+//! backwards is an error.
+
+use std::path::Path;
+
+use super::raw::{RawImu, StreamBuilder, TimePolicy};
+use super::read_csv::{csv_reader, field_f64, next_record, record_line};
+use crate::{Error, Result};
+
+/// Seconds per nanosecond.
+const SECONDS_PER_NS: f64 = 1e-9;
+
+/// A column layout: names, and the indices of the accelerometer x, y, z columns.
+struct Layout {
+    columns: &'static [&'static str],
+    acc: [usize; 3],
+}
+
+/// The user-walk layout (7 columns).
+const WALK: Layout = Layout {
+    columns: &[
+        "timestamp_ns",
+        "accx",
+        "accy",
+        "accz",
+        "steps_app",
+        "steps_groundtruth",
+        "steps_hw",
+    ],
+    acc: [1, 2, 3],
+};
+/// The optimisation-folder layout (5 columns).
+const OPTIMISATION: Layout = Layout {
+    columns: &["ts_ns", "accuracy", "x", "y", "z"],
+    acc: [2, 3, 4],
+};
+
+/// Reads an Oxford step-counter accelerometer CSV.
+pub(super) fn read(path: &Path) -> Result<RawImu> {
+    let (mut reader, rows) = csv_reader(path, b',', b'#')?;
+    let mut record = csv::ByteRecord::new();
+    if !next_record(&mut reader, &mut record, path)? {
+        return Err(Error::invalid(path, "empty file: no samples"));
+    }
+    let layout = match record.len() {
+        n if n == WALK.columns.len() => &WALK,
+        n if n == OPTIMISATION.columns.len() => &OPTIMISATION,
+        n => {
+            return Err(Error::parse(
+                path,
+                record_line(&record),
+                "row",
+                format!(
+                    "expected {} columns ({}) or {} ({}), found {n}",
+                    WALK.columns.len(),
+                    WALK.columns.join(","),
+                    OPTIMISATION.columns.len(),
+                    OPTIMISATION.columns.join(",")
+                ),
+            ))
+        }
+    };
+    let time_field = layout.columns[0];
+    let mut stream = StreamBuilder::new(path, time_field, TimePolicy::DropDuplicates, rows);
+    let mut first_ns: Option<i64> = None;
+    let mut values = vec![0.0; layout.columns.len()];
+    loop {
+        let line = record_line(&record);
+        if record.len() != layout.columns.len() {
+            return Err(Error::parse(
+                path,
+                line,
+                "row",
+                format!(
+                    "expected {} columns ({}) like the first row, found {}",
+                    layout.columns.len(),
+                    layout.columns.join(","),
+                    record.len()
+                ),
+            ));
+        }
+        let ns = parse_ns(record.get(0).unwrap_or_default(), path, line, time_field)?;
+        for (i, name) in layout.columns.iter().enumerate().skip(1) {
+            values[i] = field_f64(&record, i, path, line, name)?;
+        }
+        let first = *first_ns.get_or_insert(ns);
+        let t = (i128::from(ns) - i128::from(first)) as f64 * SECONDS_PER_NS;
+        let [x, y, z] = layout.acc.map(|i| values[i]);
+        stream.push(line, t, [x, y, z])?;
+        if !next_record(&mut reader, &mut record, path)? {
+            break;
+        }
+    }
+    Ok(RawImu {
+        source: path.to_path_buf(),
+        acc: stream.finish("samples")?,
+        gyro: None,
+    })
+}
+
+/// Parses an integer nanosecond timestamp.
+fn parse_ns(bytes: &[u8], path: &Path, line: usize, field: &str) -> Result<i64> {
+    std::str::from_utf8(bytes)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| {
+            Error::parse(
+                path,
+                line,
+                field,
+                format!(
+                    "`{}` is not an integer nanosecond timestamp",
+                    String::from_utf8_lossy(bytes)
+                ),
+            )
+        })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
+mod tests {
+    use super::*;
+
+    fn write(body: &str) -> (tempfile::TempDir, std::path::PathBuf) {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("walk.csv");
+        std::fs::write(&p, body).unwrap();
+        (d, p)
+    }
+
+    #[test]
+    fn both_layouts_relative_seconds() {
+        let (_d, p) = write("1000000000,1,2,3,0,0,0\n1010000000,4,5,6,0,1,0\n");
+        let raw = read(&p).unwrap();
+        assert_eq!(raw.acc[0].t, 0.0);
+        assert!((raw.acc[1].t - 0.01).abs() < 1e-12);
+        assert_eq!(raw.acc[1].v, [4.0, 5.0, 6.0]);
+        assert!(raw.gyro.is_none());
+        let (_d, p) = write("5000,3,1,2,3\n10005000,3,4,5,6\n10005000,3,7,8,9\n");
+        let raw = read(&p).unwrap();
+        assert_eq!(raw.acc.len(), 2, "duplicate timestamp dropped");
+        assert_eq!(raw.acc[1].v, [4.0, 5.0, 6.0]);
+    }
+
+    #[test]
+    fn errors_name_file_line_field() {
+        let (_d, p) = write("1000000000,1,2,3,0,0,0\n1010000000,4,x,6,0,1,0\n");
+        let e = read(&p).unwrap_err().to_string();
+        assert!(e.contains("walk.csv:2") && e.contains("accy"), "{e}");
+        let (_d, p) = write("1000000000,1,2,3,0,0,0\n1010000000,4,5,6,0,1\n");
+        let e = read(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("walk.csv:2") && e.contains("row") && e.contains("found 6"),
+            "{e}"
+        );
+        let (_d, p) = write("1000000000,3,1,2,3\n1.5e9,3,4,5,6\n");
+        let e = read(&p).unwrap_err().to_string();
+        assert!(e.contains("walk.csv:2") && e.contains("ts_ns"), "{e}");
+        let (_d, p) = write("1000000000,3,1,2,3\n900000000,3,4,5,6\n");
+        let e = read(&p).unwrap_err().to_string();
+        assert!(e.contains("walk.csv:2") && e.contains("ts_ns"), "{e}");
+        let (_d, p) = write("1000000000,3,1,NaN,3\n");
+        let e = read(&p).unwrap_err().to_string();
+        assert!(e.contains("walk.csv:1") && e.contains("`y`"), "{e}");
+        let (_d, p) = write("1,2,3\n");
+        assert!(read(&p).unwrap_err().to_string().contains("found 3"));
+        let (_d, p) = write("");
+        assert!(matches!(read(&p), Err(Error::Invalid { .. })));
+        let (_d, p) = write("1000000000,3,1,2,3\n");
+        assert!(matches!(read(&p), Err(Error::Invalid { .. })));
+    }
+}
