@@ -1,0 +1,183 @@
+//! Step length (Weinberg, paper eq. 2), position update (eq. 3) and the calibration of K.
+//!
+//! Eq. 2: `S_k = K · (a_z,max − a_z,min)^(1/4)`, with the extremes of the (low-passed) vertical
+//! acceleration during step k, m/s², and K in m / (m/s²)^(1/4).
+//!
+//! Eq. 3: `x_k = x_{k−1} + S_k cos ψ_k`, `y_k = y_{k−1} + S_k sin ψ_k`.
+//!
+//! Calibration: on a walk of known path, made of segments of known length `D_j` walked between
+//! known times, K is the ratio of the whole known distance to the sum of the Weinberg amplitudes
+//! `r_k = (a_z,max − a_z,min)^(1/4)` of the steps in the walked time span, `K = Σ D_j / Σ r_k`,
+//! so the calibrated PDR reproduces the walked distance exactly. The residual reported is the
+//! RMS over segments of `K·Σ_{k∈j} r_k − D_j` (metres): how well one K explains each segment.
+
+use crate::trajectory::Step;
+use crate::{Error, Result};
+
+/// Weinberg step length (eq. 2), metres. A negative range (impossible from max/min, but
+/// guarded) gives 0.
+#[inline]
+pub fn weinberg_step_length(k: f64, vertical_max: f64, vertical_min: f64) -> f64 {
+    k * (vertical_max - vertical_min).max(0.0).sqrt().sqrt()
+}
+
+/// Position update (eq. 3): the position after a step of length `step_length` (m) in the
+/// direction `heading` (rad CCW from +x).
+#[inline]
+pub fn advance(x: f64, y: f64, step_length: f64, heading: f64) -> (f64, f64) {
+    let (sin, cos) = heading.sin_cos();
+    (x + step_length * cos, y + step_length * sin)
+}
+
+/// A part of a calibration walk of known length walked between two times.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathSegment {
+    /// Time the segment starts, seconds (IMU clock).
+    pub t_start: f64,
+    /// Time the segment ends, seconds.
+    pub t_end: f64,
+    /// Length of the segment, metres.
+    pub length: f64,
+}
+
+/// Result of fitting K.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KCalibration {
+    /// Fitted Weinberg K, m / (m/s²)^(1/4).
+    pub k: f64,
+    /// Steps detected in the calibrated time span.
+    pub steps: usize,
+    /// Known path length over the span, metres.
+    pub distance: f64,
+    /// RMS over segments of (PDR length with the fitted K − known length), metres.
+    pub residual_rms: f64,
+    /// Number of segments.
+    pub segments: usize,
+}
+
+/// Fits K on `steps` computed with Weinberg coefficient `k_used` (their amplitudes are
+/// `step_length / k_used`). A step belongs to the segment whose `(t_start, t_end]` contains its
+/// time; steps outside every segment are ignored.
+///
+/// # Errors
+/// [`Error::Config`] when `k_used` is not positive, there are no segments, a segment is
+/// malformed (end before start, negative length), or no step falls in the segments.
+pub fn calibrate_k(steps: &[Step], k_used: f64, segments: &[PathSegment]) -> Result<KCalibration> {
+    if !(k_used.is_finite() && k_used > 0.0) {
+        return Err(Error::Config(format!(
+            "calibration: K used must be positive, got {k_used}"
+        )));
+    }
+    if segments.is_empty() {
+        return Err(Error::Config("calibration: no path segment".into()));
+    }
+    let mut amplitude_per_segment = vec![0.0; segments.len()];
+    let mut steps_in_span = 0;
+    for (j, seg) in segments.iter().enumerate() {
+        if !(seg.t_end >= seg.t_start && seg.length >= 0.0 && seg.length.is_finite()) {
+            return Err(Error::Config(format!(
+                "calibration: segment {j} is malformed ({} s to {} s, {} m)",
+                seg.t_start, seg.t_end, seg.length
+            )));
+        }
+        for s in steps
+            .iter()
+            .filter(|s| s.t > seg.t_start && s.t <= seg.t_end)
+        {
+            amplitude_per_segment[j] += s.step_length / k_used;
+            steps_in_span += 1;
+        }
+    }
+    let amplitude: f64 = amplitude_per_segment.iter().sum();
+    if steps_in_span == 0 || amplitude <= 0.0 {
+        return Err(Error::Config(
+            "calibration: no step detected while the known path was walked".into(),
+        ));
+    }
+    let distance: f64 = segments.iter().map(|s| s.length).sum();
+    let k = distance / amplitude;
+    let sum_sq: f64 = amplitude_per_segment
+        .iter()
+        .zip(segments)
+        .map(|(r, seg)| (k * r - seg.length).powi(2))
+        .sum();
+    Ok(KCalibration {
+        k,
+        steps: steps_in_span,
+        distance,
+        residual_rms: (sum_sq / segments.len() as f64).sqrt(),
+        segments: segments.len(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weinberg_is_k_times_fourth_root_of_range() {
+        assert!((weinberg_step_length(0.5, 12.0, -4.0) - 1.0).abs() < 1e-12);
+        assert!((weinberg_step_length(0.4, 10.81, 9.81) - 0.4).abs() < 1e-12);
+        assert_eq!(weinberg_step_length(0.4, 1.0, 2.0), 0.0);
+    }
+
+    #[test]
+    fn position_update_follows_heading() {
+        let (x, y) = advance(1.0, 2.0, 0.7, std::f64::consts::FRAC_PI_2);
+        assert!((x - 1.0).abs() < 1e-12 && (y - 2.7).abs() < 1e-12);
+        let (x, y) = advance(0.0, 0.0, 2.0, std::f64::consts::PI / 3.0);
+        assert!((x - 1.0).abs() < 1e-12 && (y - 3f64.sqrt()).abs() < 1e-12);
+    }
+
+    fn step(t: f64, step_length: f64) -> Step {
+        Step {
+            t,
+            step: 0,
+            x: 0.0,
+            y: 0.0,
+            heading: 0.0,
+            step_length,
+        }
+    }
+
+    #[test]
+    fn calibration_recovers_k_and_reports_segment_residual() {
+        // Amplitudes r = 2 (k_used 0.5 → step_length 1.0). Two segments: 4 steps over 4.0 m and
+        // 2 steps over 2.4 m: K = 6.4 / 12 and residuals ±(K·r_j − D_j).
+        let steps: Vec<Step> = (1..=6)
+            .map(|i| step(i as f64, 1.0))
+            .chain([step(9.0, 1.0)])
+            .collect();
+        let segs = [
+            PathSegment {
+                t_start: 0.0,
+                t_end: 4.0,
+                length: 4.0,
+            },
+            PathSegment {
+                t_start: 4.0,
+                t_end: 6.0,
+                length: 2.4,
+            },
+        ];
+        let c = calibrate_k(&steps, 0.5, &segs).unwrap();
+        let k = 6.4 / 12.0;
+        assert!((c.k - k).abs() < 1e-12);
+        assert_eq!((c.steps, c.segments), (6, 2));
+        assert!((c.distance - 6.4).abs() < 1e-12);
+        let r1: f64 = k * 8.0 - 4.0;
+        let r2: f64 = k * 4.0 - 2.4;
+        assert!((c.residual_rms - ((r1 * r1 + r2 * r2) / 2.0).sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn calibration_needs_steps_in_the_span() {
+        let segs = [PathSegment {
+            t_start: 0.0,
+            t_end: 1.0,
+            length: 3.0,
+        }];
+        assert!(calibrate_k(&[step(5.0, 0.7)], 0.4, &segs).is_err());
+        assert!(calibrate_k(&[step(0.5, 0.7)], 0.4, &[]).is_err());
+    }
+}
