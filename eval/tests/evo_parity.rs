@@ -1,0 +1,76 @@
+//! APE parity with evo (PyPI `evo` 1.38.1) on the TUM files of `../shared/data/tum`.
+//!
+//! Expected numbers were computed once with (D = ../shared/data/tum, EST one of
+//! `freiburg1_xyz-rgbdslam.txt`, `freiburg1_xyz-rgbdslam_drift_short.txt`):
+//!
+//! ```text
+//! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/$EST -r trans_part [-a] [--project_to_plane xy] --save_results out.zip
+//! ```
+//!
+//! reading `rmse` and `max` from `stats.json` in the zip (full double precision) and the pair
+//! count from `error_array.npy`. evo associates by nearest timestamp within `--t_max_diff` 0.01 s
+//! (`--association nearest`), `-a` is the 3-D SE(3) Umeyama fit (`se3`), and
+//! `--project_to_plane xy` projects after alignment (horizontal errors).
+
+use reloc_pdr_core::shared_data::shared_path;
+use reloc_pdr_eval::align::AlignMode;
+use reloc_pdr_eval::associate::Association;
+use reloc_pdr_eval::estimate::load_estimate;
+use reloc_pdr_eval::evaluate::{evaluate, EvalConfig};
+use reloc_pdr_eval::metrics::ErrorDims;
+use reloc_pdr_eval::reference::{load_reference, ReferenceFormat};
+
+const TOLERANCE_M: f64 = 1e-6;
+
+struct Case {
+    estimate: &'static str,
+    align: AlignMode,
+    errors: ErrorDims,
+    n: usize,
+    rmse: f64,
+    max: f64,
+}
+
+const CASES: [Case; 8] = [
+    // evo_ape tum GT freiburg1_xyz-rgbdslam.txt -r trans_part
+    Case { estimate: "freiburg1_xyz-rgbdslam.txt", align: AlignMode::None, errors: ErrorDims::Full3d, n: 785, rmse: 0.020079418378506592, max: 0.04328943388403233 },
+    // ... --project_to_plane xy
+    Case { estimate: "freiburg1_xyz-rgbdslam.txt", align: AlignMode::None, errors: ErrorDims::Horizontal, n: 785, rmse: 0.01859124551773326, max: 0.041145655542231964 },
+    // ... -a
+    Case { estimate: "freiburg1_xyz-rgbdslam.txt", align: AlignMode::Se3, errors: ErrorDims::Full3d, n: 785, rmse: 0.013470088849733695, max: 0.03475954589500904 },
+    // ... -a --project_to_plane xy
+    Case { estimate: "freiburg1_xyz-rgbdslam.txt", align: AlignMode::Se3, errors: ErrorDims::Horizontal, n: 785, rmse: 0.012567861189447221, max: 0.03449981156753583 },
+    // evo_ape tum GT freiburg1_xyz-rgbdslam_drift_short.txt -r trans_part
+    Case { estimate: "freiburg1_xyz-rgbdslam_drift_short.txt", align: AlignMode::None, errors: ErrorDims::Full3d, n: 40, rmse: 0.13200215912495522, max: 0.18940887120195826 },
+    // ... --project_to_plane xy
+    Case { estimate: "freiburg1_xyz-rgbdslam_drift_short.txt", align: AlignMode::None, errors: ErrorDims::Horizontal, n: 40, rmse: 0.10940314905168405, max: 0.15900257701056297 },
+    // ... -a
+    Case { estimate: "freiburg1_xyz-rgbdslam_drift_short.txt", align: AlignMode::Se3, errors: ErrorDims::Full3d, n: 40, rmse: 0.00818994618832733, max: 0.014787409707189437 },
+    // ... -a --project_to_plane xy
+    Case { estimate: "freiburg1_xyz-rgbdslam_drift_short.txt", align: AlignMode::Se3, errors: ErrorDims::Horizontal, n: 40, rmse: 0.006824751937951207, max: 0.012964312914579532 },
+];
+
+#[test]
+fn ape_matches_evo() {
+    let Some(dir) = shared_path("data/tum") else {
+        return;
+    };
+    let reference = load_reference(&dir.join("freiburg1_xyz-groundtruth.txt"), None).unwrap();
+    assert_eq!(reference.format, ReferenceFormat::Tum);
+    for case in &CASES {
+        let estimate = load_estimate(&dir.join(case.estimate), None).unwrap();
+        let cfg = EvalConfig {
+            align: case.align,
+            association: Association::Nearest,
+            errors: case.errors,
+            ..EvalConfig::default()
+        };
+        let ev = evaluate(&reference, &[estimate], &cfg).unwrap();
+        let s = ev.results[0].stats;
+        let what = format!("{} {:?} {:?}", case.estimate, case.align, case.errors);
+        eprintln!("{what}: |drmse| {:.1e} |dmax| {:.1e}", (s.rmse - case.rmse).abs(), (s.max - case.max).abs());
+        assert_eq!(s.n, case.n, "{what}: pair count");
+        assert!((s.rmse - case.rmse).abs() < TOLERANCE_M, "{what}: rmse {} vs evo {}", s.rmse, case.rmse);
+        assert!((s.max - case.max).abs() < TOLERANCE_M, "{what}: max {} vs evo {}", s.max, case.max);
+    }
+}
