@@ -225,7 +225,9 @@ mod tests {
             dense.view_mut((3 * k, 3 * k), (3, 3)).copy_from(&diag[k]);
             b.rows_mut(3 * k, 3).copy_from(&rhs[k]);
             if k + 1 < n {
-                dense.view_mut((3 * k, 3 * k + 3), (3, 3)).copy_from(&upper[k]);
+                dense
+                    .view_mut((3 * k, 3 * k + 3), (3, 3))
+                    .copy_from(&upper[k]);
                 dense
                     .view_mut((3 * k + 3, 3 * k), (3, 3))
                     .copy_from(&upper[k].transpose());

@@ -261,7 +261,10 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
 
     /// The between factors in order: element `k` links state `k` to `k + 1`.
     pub fn between_factors(&self) -> Vec<B> {
-        self.nodes.iter().filter_map(|n| n.between.clone()).collect()
+        self.nodes
+            .iter()
+            .filter_map(|n| n.between.clone())
+            .collect()
     }
 
     /// The unary factors with their state and current IRLS weight, in insertion order.
@@ -295,7 +298,9 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
             g -= l.ja.tr_mul(&l.e);
             let h_ab = l.ja.tr_mul(&l.jb);
             let chol = h.cholesky().ok_or_else(|| {
-                graph_error(format!("state {k} is not determined (singular information)"))
+                graph_error(format!(
+                    "state {k} is not determined (singular information)"
+                ))
             })?;
             let cond_g = chol.solve(&h_ab);
             let cond_d = chol.solve(&g);
@@ -343,7 +348,10 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
     }
 
     fn touches_nonlinear(&self, k: usize) -> bool {
-        let own = self.nodes[k].between.as_ref().is_some_and(|b| !b.is_linear());
+        let own = self.nodes[k]
+            .between
+            .as_ref()
+            .is_some_and(|b| !b.is_linear());
         let next = self
             .nodes
             .get(k + 1)

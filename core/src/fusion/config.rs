@@ -1,0 +1,220 @@
+//! Tunables of the fusion (the `[fusion]` section of the TOML config).
+//!
+//! Noise laws (documented here once, used by every method):
+//! - ReLoc fix position sigma: `sigma(n) = fix_sigma_m * sqrt(fix_reference_inliers / n)` for a
+//!   fix with `n` PnP inliers (information grows linearly with the inlier count), the same in map
+//!   x and y. The walking-direction sigma of a fix follows the same law from `yaw_sigma_rad`.
+//! - PDR step: along-track and cross-track sigmas per step, rotated by the step's map heading
+//!   `phi`. The paper model uses the map-frame diagonal of that covariance,
+//!   `sx^2 = sa^2 cos^2 phi + sc^2 sin^2 phi`, `sy^2 = sa^2 sin^2 phi + sc^2 cos^2 phi`, so that
+//!   its factors are exactly expressible as the factor log's `between2` rows (equal to the full
+//!   rotated covariance when `sa == sc`, the default); the heading model whitens in the along/cross
+//!   frame exactly.
+//! - DW-PDR/vision weight of a fix: `w(n) = n / (n + dw_half_weight_inliers)` (0.5 at that many
+//!   inliers, increasing towards 1).
+
+use serde::{Deserialize, Serialize};
+
+use super::robust::{Kernel, KernelKind, TUKEY_DEFAULT_C};
+use super::smoother::SmootherConfig;
+use crate::{Error, Result};
+
+/// The graph model of `ours`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FusionModel {
+    /// The paper: 2-D position per step (eq. 8-11).
+    Paper,
+    /// Position plus a random-walk heading offset per step, with yaw factors.
+    Heading,
+}
+
+impl std::str::FromStr for FusionModel {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        match s {
+            "paper" => Ok(FusionModel::Paper),
+            "heading" => Ok(FusionModel::Heading),
+            o => Err(format!("`{o}` is not one of paper|heading")),
+        }
+    }
+}
+
+/// Fusion configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FusionConfig {
+    /// Graph model used by `--method ours`.
+    pub model: FusionModel,
+    /// A fix is reliable (used) when its inlier count is strictly greater than this (paper: 25).
+    pub min_inliers: u32,
+    /// Position sigma of a fix with `fix_reference_inliers` inliers, metres.
+    pub fix_sigma_m: f64,
+    /// Inlier count at which a fix has `fix_sigma_m` / `yaw_sigma_rad`.
+    pub fix_reference_inliers: f64,
+    /// Robust kernel on ReLoc factors (`none|tukey|huber|cauchy`).
+    pub kernel: KernelKind,
+    /// Kernel constant on the whitened residual (GTSAM's Tukey default 4.685).
+    pub kernel_c: f64,
+    /// A fix farther than this from every step (in time) is dropped, seconds.
+    pub max_fix_interval_s: f64,
+    /// Walking direction = camera yaw + this offset (the phone's mounting), radians.
+    pub mount_offset_rad: f64,
+    /// PDR along-track sigma per step, metres.
+    pub pdr_sigma_along_m: f64,
+    /// PDR cross-track sigma per step, metres.
+    pub pdr_sigma_cross_m: f64,
+    /// Heading model: random-walk sigma of the heading offset per step, radians.
+    pub offset_sigma_rad: f64,
+    /// Heading model: walking-direction sigma of a fix at `fix_reference_inliers`, radians.
+    pub yaw_sigma_rad: f64,
+    /// Heading model: add a yaw factor from each reliable fix (false: positions only).
+    pub use_fix_yaw: bool,
+    /// DW-PDR/vision: inlier count at which the fix weight is 0.5.
+    pub dw_half_weight_inliers: f64,
+    /// Incremental solver settings.
+    pub smoother: SmootherConfig,
+}
+
+impl Default for FusionConfig {
+    /// The paper's choices (inliers > 25, Tukey 4.685) with noise levels for a handheld phone:
+    /// fixes of 0.5 m at 100 inliers, PDR steps of 0.1 m, gyro-bias drift 0.005 rad per step.
+    fn default() -> Self {
+        FusionConfig {
+            model: FusionModel::Heading,
+            min_inliers: 25,
+            fix_sigma_m: 0.5,
+            fix_reference_inliers: 100.0,
+            kernel: KernelKind::Tukey,
+            kernel_c: TUKEY_DEFAULT_C,
+            max_fix_interval_s: 1.0,
+            mount_offset_rad: 0.0,
+            pdr_sigma_along_m: 0.1,
+            pdr_sigma_cross_m: 0.1,
+            offset_sigma_rad: 0.005,
+            yaw_sigma_rad: 0.1,
+            use_fix_yaw: true,
+            dw_half_weight_inliers: 100.0,
+            smoother: SmootherConfig::default(),
+        }
+    }
+}
+
+impl FusionConfig {
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the bad value.
+    pub fn validate(&self) -> Result<()> {
+        let positive = [
+            ("fix_sigma_m", self.fix_sigma_m),
+            ("fix_reference_inliers", self.fix_reference_inliers),
+            ("max_fix_interval_s", self.max_fix_interval_s),
+            ("pdr_sigma_along_m", self.pdr_sigma_along_m),
+            ("pdr_sigma_cross_m", self.pdr_sigma_cross_m),
+            ("offset_sigma_rad", self.offset_sigma_rad),
+            ("yaw_sigma_rad", self.yaw_sigma_rad),
+            ("dw_half_weight_inliers", self.dw_half_weight_inliers),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::Config(format!(
+                    "fusion.{name} must be positive and finite, got {v}"
+                )));
+            }
+        }
+        if !self.mount_offset_rad.is_finite() {
+            return Err(Error::Config("fusion.mount_offset_rad must be finite".into()));
+        }
+        self.robust_kernel().validate()?;
+        self.smoother.validate()
+    }
+
+    /// The kernel of ReLoc factors.
+    pub fn robust_kernel(&self) -> Kernel {
+        Kernel {
+            kind: self.kernel,
+            c: if self.kernel == KernelKind::None {
+                0.0
+            } else {
+                self.kernel_c
+            },
+        }
+    }
+
+    /// True when a fix with `inliers` is used (paper: more than 25).
+    pub fn is_reliable(&self, inliers: u32) -> bool {
+        inliers > self.min_inliers
+    }
+
+    /// Scale of the sigmas of a fix with `inliers`: `sqrt(reference / n)`.
+    pub fn fix_sigma_scale(&self, inliers: u32) -> f64 {
+        (self.fix_reference_inliers / f64::from(inliers.max(1))).sqrt()
+    }
+
+    /// Position sigma of a fix, metres.
+    pub fn fix_sigma(&self, inliers: u32) -> f64 {
+        self.fix_sigma_m * self.fix_sigma_scale(inliers)
+    }
+
+    /// Walking-direction sigma of a fix, radians.
+    pub fn yaw_sigma(&self, inliers: u32) -> f64 {
+        self.yaw_sigma_rad * self.fix_sigma_scale(inliers)
+    }
+
+    /// DW-PDR/vision weight of a fix.
+    pub fn dw_weight(&self, inliers: u32) -> f64 {
+        let n = f64::from(inliers);
+        n / (n + self.dw_half_weight_inliers)
+    }
+
+    /// Map-frame diagonal sigmas of a PDR step with map heading `phi` (see the module docs).
+    pub fn pdr_map_sigmas(&self, phi: f64) -> [f64; 2] {
+        let (s, c) = phi.sin_cos();
+        let (a2, c2) = (
+            self.pdr_sigma_along_m.powi(2),
+            self.pdr_sigma_cross_m.powi(2),
+        );
+        [
+            (a2 * c * c + c2 * s * s).sqrt(),
+            (a2 * s * s + c2 * c * c).sqrt(),
+        ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_laws_behave() {
+        let c = FusionConfig::default();
+        c.validate().unwrap();
+        assert!(!c.is_reliable(25) && c.is_reliable(26));
+        assert!((c.fix_sigma(100) - 0.5).abs() < 1e-12);
+        assert!((c.fix_sigma(25) - 1.0).abs() < 1e-12);
+        assert!((c.dw_weight(100) - 0.5).abs() < 1e-12);
+        assert!(c.dw_weight(400) > c.dw_weight(100));
+        let mut aniso = c;
+        aniso.pdr_sigma_along_m = 0.2;
+        aniso.pdr_sigma_cross_m = 0.05;
+        let s = aniso.pdr_map_sigmas(std::f64::consts::FRAC_PI_2);
+        assert!((s[0] - 0.05).abs() < 1e-12 && (s[1] - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_values_are_rejected_and_toml_round_trips() {
+        let mut c = FusionConfig {
+            fix_sigma_m: -1.0,
+            ..FusionConfig::default()
+        };
+        assert!(c.validate().unwrap_err().to_string().contains("fix_sigma_m"));
+        c.fix_sigma_m = 0.5;
+        c.kernel_c = 0.0;
+        assert!(c.validate().is_err());
+        let text = toml::to_string(&FusionConfig::default()).unwrap();
+        let back: FusionConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back, FusionConfig::default());
+        assert!(toml::from_str::<FusionConfig>("bogus = 1").is_err());
+    }
+}

@@ -1,0 +1,200 @@
+//! Replays a factor log through the incremental smoother, one `update` row at a time, timing
+//! each update (the time of inserting the rows since the previous update plus the update).
+
+use std::io::Write;
+use std::path::Path;
+use std::time::Instant;
+
+use nalgebra::SVector;
+use serde::Serialize;
+
+use super::factor_log::LogRow;
+use super::factors::{PositionFix, Translation};
+use super::smoother::{ChainSmoother, SmootherConfig};
+use crate::io::write_atomic;
+use crate::{Error, Result};
+
+/// The smoother of 2-D position chains (the paper's model and the factor log).
+pub type Point2Smoother = ChainSmoother<2, PositionFix, Translation>;
+
+/// Timing statistics of a replay (per-update times in microseconds).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TimingStats {
+    /// Variables (nodes) after the last update.
+    pub n_vars: usize,
+    /// Factors after the last update.
+    pub n_factors: usize,
+    /// Number of updates.
+    pub n_updates: usize,
+    /// Sum of all update times, seconds.
+    pub total_update_seconds: f64,
+    /// Median update time, microseconds.
+    pub median: f64,
+    /// 90th percentile, microseconds.
+    pub p90: f64,
+    /// 99th percentile, microseconds.
+    pub p99: f64,
+    /// Maximum, microseconds.
+    pub max: f64,
+}
+
+impl TimingStats {
+    /// Statistics of per-update durations in microseconds.
+    pub fn from_micros(mut micros: Vec<f64>, n_vars: usize, n_factors: usize) -> Self {
+        micros.sort_by(f64::total_cmp);
+        let q = |p: f64| -> f64 {
+            if micros.is_empty() {
+                return 0.0;
+            }
+            // Nearest-rank percentile.
+            let rank = ((p * micros.len() as f64).ceil() as usize).clamp(1, micros.len());
+            micros[rank - 1]
+        };
+        TimingStats {
+            n_vars,
+            n_factors,
+            n_updates: micros.len(),
+            total_update_seconds: micros.iter().sum::<f64>() * 1e-6,
+            median: q(0.5),
+            p90: q(0.9),
+            p99: q(0.99),
+            max: micros.last().copied().unwrap_or(0.0),
+        }
+    }
+}
+
+/// The result of a replay.
+#[derive(Debug, Clone)]
+pub struct Replay {
+    /// Estimate of every node after the last update.
+    pub estimates: Vec<[f64; 2]>,
+    /// Timing.
+    pub stats: TimingStats,
+}
+
+/// Feeds one log row (1-based `line` for errors) into the smoother.
+fn insert(s: &mut Point2Smoother, row: &LogRow, line: usize, source: &Path) -> Result<()> {
+    let bad = |m: String| Error::parse(source, line, "i", m);
+    match *row {
+        LogRow::Prior2 {
+            i,
+            z,
+            sigma,
+            kernel,
+        } => {
+            if s.is_empty() && i == 0 {
+                s.push_first(SVector::<f64, 2>::new(z[0], z[1]))?;
+            } else if i >= s.len() {
+                return Err(bad(format!(
+                    "prior2 on node {i}, but nodes 0..{} exist and a new node must be introduced \
+                     by a between2 from its predecessor",
+                    s.len()
+                )));
+            }
+            s.add_unary(i, PositionFix { z, sigma, kernel })
+        }
+        LogRow::Between2 { i, j, d, sigma } => {
+            if j != i + 1 {
+                return Err(bad(format!(
+                    "between2 {i}->{j}: the chain solver takes factors between consecutive nodes only"
+                )));
+            }
+            if s.is_empty() && i == 0 {
+                s.push_first(SVector::<f64, 2>::zeros())?;
+            }
+            if j != s.len() {
+                return Err(bad(format!(
+                    "between2 {i}->{j}: expected the next node {} (one between factor per pair)",
+                    s.len()
+                )));
+            }
+            s.push(Translation { d, sigma }).map(|_| ())
+        }
+        LogRow::Update { .. } => Ok(()),
+    }
+}
+
+/// Replays `rows` (read from `source`, for error messages).
+///
+/// # Errors
+/// A row that does not fit the chain, or a graph that is not determined at an update.
+pub fn replay(rows: &[LogRow], config: SmootherConfig, source: &Path) -> Result<Replay> {
+    let mut s = Point2Smoother::new(config)?;
+    let mut micros = Vec::new();
+    let mut start = Instant::now();
+    for (k, row) in rows.iter().enumerate() {
+        insert(&mut s, row, k + 2, source)?;
+        if let LogRow::Update { .. } = row {
+            s.update()?;
+            micros.push(start.elapsed().as_secs_f64() * 1e6);
+            start = Instant::now();
+        }
+    }
+    let stats = TimingStats::from_micros(micros, s.len(), s.factor_count());
+    let estimates = s.estimates().iter().map(|v| [v[0], v[1]]).collect();
+    Ok(Replay { estimates, stats })
+}
+
+/// Writes estimates as CSV `i,x,y` atomically.
+///
+/// # Errors
+/// I/O errors naming `path`.
+pub fn write_estimates(path: &Path, estimates: &[[f64; 2]]) -> Result<()> {
+    write_atomic(path, |w| {
+        writeln!(w, "i,x,y").map_err(|e| Error::io(path, e))?;
+        for (i, p) in estimates.iter().enumerate() {
+            writeln!(w, "{i},{},{}", p[0], p[1]).map_err(|e| Error::io(path, e))?;
+        }
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fusion::robust::Kernel;
+
+    #[test]
+    fn replay_solves_and_rejects_non_chain_rows() {
+        let rows = vec![
+            LogRow::Between2 {
+                i: 0,
+                j: 1,
+                d: [1.0, 0.0],
+                sigma: [1.0, 1.0],
+            },
+            LogRow::Prior2 {
+                i: 1,
+                z: [5.0, 1.0],
+                sigma: [0.1, 0.1],
+                kernel: Kernel::NONE,
+            },
+            LogRow::Update { i: 1 },
+        ];
+        let r = replay(&rows, SmootherConfig::default(), Path::new("l.csv")).unwrap();
+        assert!((r.estimates[0][0] - 4.0).abs() < 1e-9);
+        assert_eq!(r.stats.n_vars, 2);
+        assert_eq!(r.stats.n_factors, 2);
+        assert_eq!(r.stats.n_updates, 1);
+        let mut bad = rows.clone();
+        bad.push(LogRow::Between2 {
+            i: 1,
+            j: 3,
+            d: [0.0, 0.0],
+            sigma: [1.0, 1.0],
+        });
+        let e = replay(&bad, SmootherConfig::default(), Path::new("l.csv"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("l.csv:5") && e.contains("consecutive"), "{e}");
+    }
+
+    #[test]
+    fn percentiles_use_nearest_rank() {
+        let s = TimingStats::from_micros((1..=100).map(f64::from).collect(), 1, 1);
+        assert_eq!(s.median, 50.0);
+        assert_eq!(s.p90, 90.0);
+        assert_eq!(s.p99, 99.0);
+        assert_eq!(s.max, 100.0);
+    }
+}
