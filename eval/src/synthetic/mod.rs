@@ -4,3 +4,14 @@
 //!
 //! Frames: the world frame is right-handed, z up, metres. Poses are named `world_from_phone`,
 //! `world_from_cam`; the camera frame is OpenCV/COLMAP's (x right, y down, z forward).
+
+pub mod gait;
+pub mod imu_model;
+pub mod walk;
+
+pub mod build;
+pub mod camera;
+pub mod scene;
+pub mod tags;
+pub mod texture;
+pub mod world;
