@@ -62,7 +62,12 @@ pub fn open(path: &Path) -> Result<File> {
 /// [`Error::Parse`] when `text` is not a finite number.
 pub fn parse_f64(text: &str, path: &Path, line: usize, field: &str) -> Result<f64> {
     let v: f64 = text.trim().parse().map_err(|_| {
-        Error::parse(path, line, field, format!("`{}` is not a number", text.trim()))
+        Error::parse(
+            path,
+            line,
+            field,
+            format!("`{}` is not a number", text.trim()),
+        )
     })?;
     if !v.is_finite() {
         return Err(Error::parse(
@@ -96,7 +101,10 @@ mod tests {
     fn successful_write_replaces_target() {
         let dir = tempfile::tempdir().unwrap();
         let target = dir.path().join("sub/out.csv");
-        write_atomic(&target, |w| w.write_all(b"x").map_err(|e| Error::io("t", e))).unwrap();
+        write_atomic(&target, |w| {
+            w.write_all(b"x").map_err(|e| Error::io("t", e))
+        })
+        .unwrap();
         assert_eq!(std::fs::read(&target).unwrap(), b"x");
     }
 

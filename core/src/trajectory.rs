@@ -40,7 +40,8 @@ pub struct Step {
 pub fn write_trajectory_csv(path: &Path, steps: &[Step]) -> Result<()> {
     write_atomic(path, |w| {
         let mut cw = csv::Writer::from_writer(w);
-        cw.write_record(TRAJECTORY_HEADER).map_err(|e| csv_err(path, e))?;
+        cw.write_record(TRAJECTORY_HEADER)
+            .map_err(|e| csv_err(path, e))?;
         for s in steps {
             cw.write_record(&[
                 format!("{:.6}", s.t),
@@ -95,7 +96,12 @@ pub fn read_trajectory_csv(path: &Path) -> Result<Vec<Step>> {
         let f = |k: usize| parse_f64(&rec[idx[k]], path, line, TRAJECTORY_HEADER[k]);
         let step_text = rec[idx[1]].trim();
         let step = step_text.parse::<usize>().map_err(|_| {
-            Error::parse(path, line, "step", format!("`{step_text}` is not a step index"))
+            Error::parse(
+                path,
+                line,
+                "step",
+                format!("`{step_text}` is not a step index"),
+            )
         })?;
         let s = Step {
             t: f(0)?,
@@ -151,7 +157,10 @@ pub fn read_tum(path: &Path) -> Result<Vec<TumPose>> {
                 path,
                 line_no,
                 "row",
-                format!("{} fields, expected 8 (t tx ty tz qx qy qz qw)", parts.len()),
+                format!(
+                    "{} fields, expected 8 (t tx ty tz qx qy qz qw)",
+                    parts.len()
+                ),
             ));
         }
         let mut v = [0.0; 8];
