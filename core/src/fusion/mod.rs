@@ -7,12 +7,23 @@
 //! - [`config`]: the `[fusion]` tunables and noise laws.
 //! - [`observations`]: the observations CSV (relocalization fixes).
 //! - [`factor_log`] and [`replay`]: the GTSAM-replayable factor log and its replay.
+//! - [`attach`]: fixes to the nearest step; reported drops.
+//! - [`methods`]: `pdr`, `dw`, `ours-paper`, `ours-heading` on the same stream.
+//! - [`engine`]: the fusion thread and [`run`].
 
+pub mod attach;
 pub mod batch;
 pub mod config;
+pub mod engine;
 pub mod factor_log;
 pub mod factors;
+pub mod methods;
 pub mod observations;
 pub mod replay;
 pub mod robust;
 pub mod smoother;
+
+pub use config::{FusionConfig, FusionModel};
+pub use engine::{run, Event, Fusion, FusionOutput, FusionSummary, FusionThread};
+pub use methods::{Method, MethodOutput};
+pub use observations::{read_observations, Fix, Observations};
