@@ -1,0 +1,659 @@
+//! Gait model of the synthetic pedestrian: the step sequence (cadence, step length) and the
+//! motion of the centre of mass (COM) along the walked path, as smooth functions of time.
+//!
+//! # Steps
+//! Cadence (steps/s) follows a slow AR(1) process around `cadence_mean_hz` (the walker speeds up
+//! and slows down over tens of steps) plus independent step-to-step jitter of the step time
+//! (coefficient of variation `step_time_cv`, 2-3 % in healthy adults), clamped to
+//! `[cadence_min_hz, cadence_max_hz]`. Step length follows the *walk ratio* relation of the gait
+//! literature: the ratio of step length to cadence is nearly constant for a person across speeds
+//! and scales with body height, so `L = walk_ratio_per_height · height · 60 · cadence` (60 turns
+//! steps/s into steps/min), times `1 + N(0, step_length_cv)`. Steps that fall on a turn are
+//! shortened by `turn_step_factor`; the first step of a bout (from standing) and the last (to
+//! standing) by `first_step_length_factor` and `last_step_length_factor`. The lengths of a bout
+//! are finally scaled (by less than a few % on long bouts) so that they add up exactly to the
+//! path length of the bout.
+//!
+//! # Centre of mass
+//! Each walking bout has a gait phase `Φ(t)`: `Φ = k` at the k-th heel strike of the bout,
+//! `Φ = -0.5` when the walker starts from standing and `N - 0.5` when it stands again (standing
+//! is the mid-stance posture, legs straight). `Φ(t)` and the progress along the path `S(t)`
+//! are C² quintic Hermite interpolants through the heel-strike times (zero slope at the bout
+//! ends), so every derived acceleration is continuous.
+//!
+//! Vertical: inverted-pendulum walking. Over single support the COM vaults over the stance leg
+//! (length `l = leg_length_per_height · height`); at double support it is lowest, by
+//! `l − √(l² − (L/2)²)` for step length `L`. Knee flexion and pelvic tilt (the "determinants of
+//! gait") reduce this to about 60 % (`excursion_gain`), i.e. 3-5 cm. Within a step the pendulum
+//! arc is a periodic parabola in phase, whose Fourier series is `Σ 4/(π² n²) cos(2πnΦ)`; the
+//! double-support phase rounds its cusp, modelled by damping the harmonics with
+//! `vertical_harmonics` (n = 1, 2, 3). Normalised to depth 1 at heel strike and 0 at mid-stance
+//! this is the shape `g(Φ)`, and `z_com = −A(t) · g(Φ)` with `A(t)` the per-step depth
+//! (`× (1 + N(0, excursion_cv))`), smoothly interpolated between heel strikes.
+//!
+//! Forward: the pendulum trades kinetic for potential energy, so the forward speed is highest at
+//! double support and lowest at mid-stance. The progress is `s(t) = S(t) + β ℓ(t) w(t) G(Φ)`
+//! with `G = ∫(g − ḡ) dΦ` (zero at every heel strike, so the true step lengths are exact),
+//! `β = forward_speed_coupling` (±10 % speed oscillation) and `ℓ(t)` the smoothed step length.
+//!
+//! Lateral: the COM shifts over the stance foot once per stride, `y = lateral_sway_m · w(t) ·
+//! sin(πΦ)`. `w(t)` is a C² envelope that rises from 0 over the first step of a bout and falls
+//! back to 0 over the last one; it gates every walking oscillation (also the hand's, in
+//! `walk.rs`), so the walker is exactly still between bouts.
+
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use reloc_pdr_core::{Error, Result};
+
+/// Parameters of the gait model (see the module docs for the model).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GaitConfig {
+    /// Body height, metres.
+    pub height_m: f64,
+    /// Leg length (greater trochanter height) as a fraction of body height (anthropometric
+    /// tables: about 0.53).
+    pub leg_length_per_height: f64,
+    /// Walk ratio (step length / cadence in steps/min) per metre of body height, m·min/step/m.
+    pub walk_ratio_per_height: f64,
+    /// Mean cadence of the walk, steps/s.
+    pub cadence_mean_hz: f64,
+    /// Lowest cadence, steps/s.
+    pub cadence_min_hz: f64,
+    /// Highest cadence, steps/s.
+    pub cadence_max_hz: f64,
+    /// Standard deviation of the slow cadence wander, steps/s.
+    pub cadence_slow_sd_hz: f64,
+    /// Correlation length of the slow cadence wander, steps.
+    pub cadence_slow_corr_steps: f64,
+    /// Step-to-step coefficient of variation of the step time.
+    pub step_time_cv: f64,
+    /// Step-to-step coefficient of variation of the step length.
+    pub step_length_cv: f64,
+    /// Step-length factor for steps taken on a turn.
+    pub turn_step_factor: f64,
+    /// Length factor of the first step from standing.
+    pub first_step_length_factor: f64,
+    /// Duration factor of the first step from standing (gait initiation is slower).
+    pub first_step_time_factor: f64,
+    /// Length factor of the last step before standing.
+    pub last_step_length_factor: f64,
+    /// Time from the last heel strike until the walker stands upright, in step times.
+    pub settle_step_fraction: f64,
+    /// Fraction of the inverted-pendulum COM drop that remains after the determinants of gait.
+    pub excursion_gain: f64,
+    /// Step-to-step coefficient of variation of the COM drop.
+    pub excursion_cv: f64,
+    /// Weights of harmonics 1, 2, 3 of the pendulum arc (double support rounds the cusp).
+    pub vertical_harmonics: [f64; 3],
+    /// Forward speed oscillation per unit of the vertical shape, β (dimensionless).
+    pub forward_speed_coupling: f64,
+    /// Lateral COM sway amplitude, metres.
+    pub lateral_sway_m: f64,
+}
+
+impl Default for GaitConfig {
+    /// A 1.75 m adult at a normal indoor pace: 1.8 steps/s, about 0.7 m steps, 1.25 m/s.
+    fn default() -> Self {
+        Self {
+            height_m: 1.75,
+            leg_length_per_height: 0.53,
+            walk_ratio_per_height: 0.0037,
+            cadence_mean_hz: 1.8,
+            cadence_min_hz: 1.6,
+            cadence_max_hz: 2.0,
+            cadence_slow_sd_hz: 0.07,
+            cadence_slow_corr_steps: 30.0,
+            step_time_cv: 0.025,
+            step_length_cv: 0.03,
+            turn_step_factor: 0.9,
+            first_step_length_factor: 0.6,
+            first_step_time_factor: 1.25,
+            last_step_length_factor: 0.7,
+            settle_step_fraction: 0.6,
+            excursion_gain: 0.6,
+            excursion_cv: 0.08,
+            vertical_harmonics: [1.0, 0.45, 0.2],
+            forward_speed_coupling: 0.2,
+            lateral_sway_m: 0.02,
+        }
+    }
+}
+
+impl GaitConfig {
+    /// Checks every value is finite and in its physical range.
+    pub fn validate(&self) -> Result<()> {
+        let positive = [
+            ("gait.height_m", self.height_m),
+            ("gait.leg_length_per_height", self.leg_length_per_height),
+            ("gait.walk_ratio_per_height", self.walk_ratio_per_height),
+            ("gait.cadence_min_hz", self.cadence_min_hz),
+            ("gait.cadence_slow_corr_steps", self.cadence_slow_corr_steps),
+            ("gait.turn_step_factor", self.turn_step_factor),
+            (
+                "gait.first_step_length_factor",
+                self.first_step_length_factor,
+            ),
+            ("gait.first_step_time_factor", self.first_step_time_factor),
+            ("gait.last_step_length_factor", self.last_step_length_factor),
+            ("gait.settle_step_fraction", self.settle_step_fraction),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::Config(format!("{name} must be > 0, got {v}")));
+            }
+        }
+        let non_negative = [
+            ("gait.cadence_slow_sd_hz", self.cadence_slow_sd_hz),
+            ("gait.step_time_cv", self.step_time_cv),
+            ("gait.step_length_cv", self.step_length_cv),
+            ("gait.excursion_gain", self.excursion_gain),
+            ("gait.excursion_cv", self.excursion_cv),
+            ("gait.forward_speed_coupling", self.forward_speed_coupling),
+            ("gait.lateral_sway_m", self.lateral_sway_m),
+            ("gait.vertical_harmonics[0]", self.vertical_harmonics[0]),
+            ("gait.vertical_harmonics[1]", self.vertical_harmonics[1]),
+            ("gait.vertical_harmonics[2]", self.vertical_harmonics[2]),
+        ];
+        for (name, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::Config(format!("{name} must be >= 0, got {v}")));
+            }
+        }
+        if !(self.cadence_min_hz <= self.cadence_mean_hz
+            && self.cadence_mean_hz <= self.cadence_max_hz
+            && self.cadence_max_hz.is_finite())
+        {
+            return Err(Error::Config(format!(
+                "gait: need cadence_min_hz <= cadence_mean_hz <= cadence_max_hz, got {} {} {}",
+                self.cadence_min_hz, self.cadence_mean_hz, self.cadence_max_hz
+            )));
+        }
+        if self.vertical_harmonics[0] <= 0.0 {
+            return Err(Error::Config(
+                "gait.vertical_harmonics[0] (the fundamental) must be > 0".into(),
+            ));
+        }
+        if self.forward_speed_coupling >= MAX_FORWARD_COUPLING {
+            return Err(Error::Config(format!(
+                "gait.forward_speed_coupling must be < {MAX_FORWARD_COUPLING} (the walker would \
+                 move backwards), got {}",
+                self.forward_speed_coupling
+            )));
+        }
+        if self.step_length_m(self.cadence_max_hz) * self.first_step_length_factor.max(1.0)
+            >= 2.0 * self.leg_length_m()
+        {
+            return Err(Error::Config(
+                "gait: step length exceeds twice the leg length (walk_ratio_per_height too large)"
+                    .into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Leg length, metres.
+    pub fn leg_length_m(&self) -> f64 {
+        self.leg_length_per_height * self.height_m
+    }
+
+    /// Nominal step length at a cadence (steps/s), metres: the walk-ratio relation.
+    pub fn step_length_m(&self, cadence_hz: f64) -> f64 {
+        self.walk_ratio_per_height * self.height_m * SECONDS_PER_MINUTE * cadence_hz
+    }
+
+    /// COM drop at double support for a step of length `step_m`, metres (inverted pendulum
+    /// reduced by `excursion_gain`).
+    pub fn com_drop_m(&self, step_m: f64) -> f64 {
+        let l = self.leg_length_m();
+        let half = (0.5 * step_m).min(l);
+        self.excursion_gain * (l - (l * l - half * half).sqrt())
+    }
+}
+
+/// Seconds per minute (walk ratio is defined with cadence in steps/min).
+const SECONDS_PER_MINUTE: f64 = 60.0;
+/// Above this forward coupling the COM speed could turn negative.
+const MAX_FORWARD_COUPLING: f64 = 0.5;
+/// Shortest walking bout (between stops), metres: at least a few steps.
+pub const MIN_BOUT_M: f64 = 1.5;
+
+/// A C² curve through knots: piecewise quintic Hermite with given slopes and zero second
+/// derivatives at the knots, constant outside the knot range.
+#[derive(Debug, Clone)]
+pub(crate) struct C2Curve {
+    t: Vec<f64>,
+    y: Vec<f64>,
+    m: Vec<f64>,
+}
+
+impl C2Curve {
+    /// Knots `(t, y)` with slopes from central secants, zero slope at both ends.
+    fn with_secant_slopes(t: Vec<f64>, y: Vec<f64>) -> Self {
+        let n = t.len();
+        let mut m = vec![0.0; n];
+        for i in 1..n.saturating_sub(1) {
+            m[i] = (y[i + 1] - y[i - 1]) / (t[i + 1] - t[i - 1]);
+        }
+        Self { t, y, m }
+    }
+
+    /// Knots `(t, y)` with zero slopes everywhere (a smoothed staircase).
+    fn flat(t: Vec<f64>, y: Vec<f64>) -> Self {
+        let m = vec![0.0; t.len()];
+        Self { t, y, m }
+    }
+
+    /// Value at time `t`.
+    pub(crate) fn eval(&self, t: f64) -> f64 {
+        let n = self.t.len();
+        if t <= self.t[0] {
+            return self.y[0];
+        }
+        if t >= self.t[n - 1] {
+            return self.y[n - 1];
+        }
+        let i = self.t.partition_point(|&k| k <= t) - 1;
+        let h = self.t[i + 1] - self.t[i];
+        let u = (t - self.t[i]) / h;
+        let (u2, u3) = (u * u, u * u * u);
+        let (u4, u5) = (u3 * u, u3 * u2);
+        let h0 = 1.0 - 10.0 * u3 + 15.0 * u4 - 6.0 * u5;
+        let h1 = u - 6.0 * u3 + 8.0 * u4 - 3.0 * u5;
+        let h4 = -4.0 * u3 + 7.0 * u4 - 3.0 * u5;
+        let h5 = 10.0 * u3 - 15.0 * u4 + 6.0 * u5;
+        self.y[i] * h0 + h * self.m[i] * h1 + h * self.m[i + 1] * h4 + self.y[i + 1] * h5
+    }
+}
+
+/// Quintic smootherstep on [0, 1] (C², 0 -> 1), clamped outside.
+pub(crate) fn smootherstep(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * x * (x * (6.0 * x - 15.0) + 10.0)
+}
+
+/// One step of the plan: its heel-strike time and the path length covered since the previous
+/// heel strike (or since the start of the bout).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct PlannedStep {
+    pub(crate) t: f64,
+    pub(crate) length: f64,
+}
+
+/// One walking bout between two still periods.
+#[derive(Debug, Clone)]
+pub(crate) struct Bout {
+    /// Time the walker starts moving, seconds.
+    pub(crate) t_start: f64,
+    /// Time the walker stands upright again, seconds.
+    pub(crate) t_end: f64,
+    /// Path arc length at the start of the bout, metres.
+    s_start: f64,
+    /// Path arc length at the end of the bout, metres.
+    s_end: f64,
+    phase: C2Curve,
+    progress: C2Curve,
+    drop: C2Curve,
+    step_length: C2Curve,
+    /// Heel strikes of the second-to-last and last step (envelope fall).
+    fall: (f64, f64),
+    /// First heel strike (envelope rise ends).
+    rise_end: f64,
+}
+
+/// The COM state at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct GaitState {
+    /// Arc length along the walked path, metres.
+    pub(crate) s: f64,
+    /// Vertical COM offset from standing height (<= 0), metres.
+    pub(crate) vertical: f64,
+    /// Lateral COM offset (+ left of travel), metres.
+    pub(crate) lateral: f64,
+    /// Gait phase (integer at heel strikes).
+    pub(crate) phase: f64,
+    /// Walking envelope 0..1 (0 when standing).
+    pub(crate) envelope: f64,
+}
+
+/// The gait of a whole walk: bouts separated by still periods.
+#[derive(Debug, Clone)]
+pub(crate) struct Gait {
+    bouts: Vec<Bout>,
+    harmonics: [f64; 3],
+    norm: f64,
+    forward_coupling: f64,
+    lateral_sway_m: f64,
+}
+
+/// Plans one bout's steps and builds its curves.
+pub(crate) struct BoutRequest<'a> {
+    /// Start time, seconds.
+    pub(crate) t_start: f64,
+    /// Path arc length at the start and at the end of the bout, metres.
+    pub(crate) s_range: (f64, f64),
+    /// Whether arc length `s` lies on a turn.
+    pub(crate) on_turn: &'a dyn Fn(f64) -> bool,
+}
+
+/// Cadence process state carried from step to step (and across bouts).
+pub(crate) struct CadenceProcess {
+    slow: f64,
+}
+
+impl CadenceProcess {
+    /// Starts the slow wander at a random point of its stationary distribution.
+    pub(crate) fn new(config: &GaitConfig, rng: &mut ChaCha8Rng) -> Self {
+        let z: f64 = rng.sample(StandardNormal);
+        Self {
+            slow: config.cadence_slow_sd_hz * z,
+        }
+    }
+
+    /// The next step's cadence, steps/s.
+    fn next(&mut self, config: &GaitConfig, rng: &mut ChaCha8Rng) -> f64 {
+        let rho = (-1.0 / config.cadence_slow_corr_steps).exp();
+        let z: f64 = rng.sample(StandardNormal);
+        self.slow = rho * self.slow + (1.0 - rho * rho).sqrt() * config.cadence_slow_sd_hz * z;
+        let base = (config.cadence_mean_hz + self.slow)
+            .clamp(config.cadence_min_hz, config.cadence_max_hz);
+        let jitter: f64 = rng.sample(StandardNormal);
+        // Step-time jitter: T = (1 + cv·z) / base, then clamp the cadence to its range.
+        (base / (1.0 + config.step_time_cv * jitter).max(0.5))
+            .clamp(config.cadence_min_hz, config.cadence_max_hz)
+    }
+}
+
+impl Gait {
+    /// An empty gait (the walker stands at arc length 0).
+    pub(crate) fn new(config: &GaitConfig) -> Self {
+        let harmonics = config.vertical_harmonics;
+        let norm = shape_raw(&harmonics, 0.0);
+        Self {
+            bouts: Vec::new(),
+            harmonics,
+            norm,
+            forward_coupling: config.forward_speed_coupling,
+            lateral_sway_m: config.lateral_sway_m,
+        }
+    }
+
+    /// Adds a bout; returns its steps and its end time.
+    pub(crate) fn add_bout(
+        &mut self,
+        config: &GaitConfig,
+        request: &BoutRequest<'_>,
+        cadence: &mut CadenceProcess,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(Vec<PlannedStep>, f64)> {
+        let (s0, s1) = request.s_range;
+        let distance = s1 - s0;
+        if distance < MIN_BOUT_M {
+            return Err(Error::Config(format!(
+                "route: a walking stretch between stops is {distance:.2} m, shorter than \
+                 {MIN_BOUT_M} m"
+            )));
+        }
+        // Nominal lengths and durations, step by step, until the bout distance is covered.
+        let mut lengths = Vec::new();
+        let mut durations = Vec::new();
+        let mut covered = 0.0;
+        loop {
+            let c = cadence.next(config, rng);
+            let z: f64 = rng.sample(StandardNormal);
+            let mut length = config.step_length_m(c) * (1.0 + config.step_length_cv * z).max(0.5);
+            let mut duration = 1.0 / c;
+            if lengths.is_empty() {
+                length *= config.first_step_length_factor;
+                duration *= config.first_step_time_factor;
+            }
+            if (request.on_turn)(s0 + covered + 0.5 * length) {
+                length *= config.turn_step_factor;
+            }
+            let last = length * config.last_step_length_factor;
+            if lengths.len() >= 2 && covered + last >= distance {
+                lengths.push(last);
+                durations.push(duration);
+                break;
+            }
+            covered += length;
+            lengths.push(length);
+            durations.push(duration);
+        }
+        let scale = distance / lengths.iter().sum::<f64>();
+        lengths.iter_mut().for_each(|l| *l *= scale);
+
+        let n = lengths.len();
+        let mut times = Vec::with_capacity(n);
+        let mut t = request.t_start;
+        for d in &durations {
+            t += d;
+            times.push(t);
+        }
+        let t_end = t + config.settle_step_fraction * durations[n - 1];
+        let mut cumulative = Vec::with_capacity(n);
+        let mut acc = s0;
+        for l in &lengths {
+            acc += l;
+            cumulative.push(acc);
+        }
+        // The last heel strike lands exactly at the end of the bout.
+        cumulative[n - 1] = s1;
+
+        let mut knot_t = vec![request.t_start];
+        knot_t.extend(&times);
+        let mut progress_y = vec![s0];
+        progress_y.extend(&cumulative);
+        let progress = C2Curve::with_secant_slopes(knot_t.clone(), progress_y);
+
+        let mut phase_t = knot_t.clone();
+        phase_t.push(t_end);
+        let mut phase_y = vec![-0.5];
+        phase_y.extend((0..n).map(|k| k as f64));
+        phase_y.push(n as f64 - 0.5);
+        let phase = C2Curve::with_secant_slopes(phase_t.clone(), phase_y);
+
+        let drops: Vec<f64> = lengths
+            .iter()
+            .map(|&l| {
+                let z: f64 = rng.sample(StandardNormal);
+                config.com_drop_m(l) * (1.0 + config.excursion_cv * z).max(0.2)
+            })
+            .collect();
+        let mut drop_y = vec![drops[0]];
+        drop_y.extend(&drops);
+        drop_y.push(drops[n - 1]);
+        let drop = C2Curve::flat(phase_t.clone(), drop_y);
+        let mut len_y = vec![lengths[0]];
+        len_y.extend(&lengths);
+        len_y.push(lengths[n - 1]);
+        let step_length = C2Curve::flat(phase_t, len_y);
+
+        self.bouts.push(Bout {
+            t_start: request.t_start,
+            t_end,
+            s_start: s0,
+            s_end: s1,
+            phase,
+            progress,
+            drop,
+            step_length,
+            fall: (times[n - 2], times[n - 1]),
+            rise_end: times[0],
+        });
+        let steps = times
+            .iter()
+            .zip(&lengths)
+            .map(|(&t, &length)| PlannedStep { t, length })
+            .collect();
+        Ok((steps, t_end))
+    }
+
+    /// The COM state at time `t`.
+    pub(crate) fn state(&self, t: f64) -> GaitState {
+        let standing = |s: f64| GaitState {
+            s,
+            vertical: 0.0,
+            lateral: 0.0,
+            phase: -0.5,
+            envelope: 0.0,
+        };
+        // The last bout that started at or before t.
+        let idx = self.bouts.partition_point(|b| b.t_start <= t);
+        if idx == 0 {
+            return standing(self.bouts.first().map_or(0.0, |b| b.s_start));
+        }
+        let bout = &self.bouts[idx - 1];
+        if t >= bout.t_end {
+            return standing(bout.s_end);
+        }
+        let phase = bout.phase.eval(t);
+        let envelope = smootherstep((t - bout.t_start) / (bout.rise_end - bout.t_start))
+            * (1.0 - smootherstep((t - bout.fall.0) / (bout.fall.1 - bout.fall.0)));
+        let forward = self.forward_coupling
+            * bout.step_length.eval(t)
+            * envelope
+            * self.shape_integral(phase);
+        GaitState {
+            s: (bout.progress.eval(t) + forward).clamp(bout.s_start, bout.s_end),
+            vertical: -bout.drop.eval(t) * self.shape(phase),
+            lateral: self.lateral_sway_m * envelope * (std::f64::consts::PI * phase).sin(),
+            phase,
+            envelope,
+        }
+    }
+
+    /// Vertical shape g(Φ): 1 at heel strike, 0 at mid-stance.
+    fn shape(&self, phase: f64) -> f64 {
+        shape_raw(&self.harmonics, phase) / self.norm
+    }
+
+    /// G(Φ) = ∫ (g − mean g) dΦ: zero at every integer and half-integer phase.
+    fn shape_integral(&self, phase: f64) -> f64 {
+        let tau = std::f64::consts::TAU;
+        self.harmonics
+            .iter()
+            .enumerate()
+            .map(|(i, d)| {
+                let n = (i + 1) as f64;
+                d * harmonic_weight(n) * (tau * n * phase).sin() / (tau * n)
+            })
+            .sum::<f64>()
+            / self.norm
+    }
+}
+
+/// Fourier weight of harmonic n of the periodic parabola, 4 / (π² n²).
+fn harmonic_weight(n: f64) -> f64 {
+    4.0 / (std::f64::consts::PI.powi(2) * n * n)
+}
+
+/// Un-normalised vertical shape: Σ d_n w_n (cos 2πnΦ − (−1)^n), zero at half-integer phases.
+fn shape_raw(harmonics: &[f64; 3], phase: f64) -> f64 {
+    harmonics
+        .iter()
+        .enumerate()
+        .map(|(i, d)| {
+            let n = (i + 1) as f64;
+            let sign = if (i + 1) % 2 == 0 { 1.0 } else { -1.0 };
+            d * harmonic_weight(n) * ((std::f64::consts::TAU * n * phase).cos() - sign)
+        })
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn straight_bout(seed: u64, distance: f64) -> (Gait, Vec<PlannedStep>, f64) {
+        let config = GaitConfig::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut cadence = CadenceProcess::new(&config, &mut rng);
+        let mut gait = Gait::new(&config);
+        let on_turn = |_s: f64| false;
+        let request = BoutRequest {
+            t_start: 1.0,
+            s_range: (0.0, distance),
+            on_turn: &on_turn,
+        };
+        let (steps, t_end) = gait
+            .add_bout(&config, &request, &mut cadence, &mut rng)
+            .unwrap();
+        (gait, steps, t_end)
+    }
+
+    #[test]
+    fn c2_curve_interpolates_knots_and_is_flat_outside() {
+        let c = C2Curve::with_secant_slopes(vec![0.0, 1.0, 3.0], vec![0.0, 2.0, 3.0]);
+        assert!((c.eval(1.0) - 2.0).abs() < 1e-12);
+        assert!((c.eval(3.0) - 3.0).abs() < 1e-12);
+        assert_eq!(c.eval(-1.0), 0.0);
+        assert_eq!(c.eval(5.0), 3.0);
+        // Slope at the interior knot is the central secant (3 - 0) / 3 = 1.
+        let h = 1e-6;
+        let slope = (c.eval(1.0 + h) - c.eval(1.0 - h)) / (2.0 * h);
+        assert!((slope - 1.0).abs() < 1e-6, "{slope}");
+    }
+
+    #[test]
+    fn shape_is_one_at_heel_strike_zero_at_mid_stance() {
+        let gait = Gait::new(&GaitConfig::default());
+        assert!((gait.shape(3.0) - 1.0).abs() < 1e-12);
+        assert!(gait.shape(2.5).abs() < 1e-12);
+        assert!(gait.shape_integral(2.0).abs() < 1e-12);
+        assert!(gait.shape_integral(2.5).abs() < 1e-12);
+        for i in 0..100 {
+            let g = gait.shape(i as f64 / 100.0);
+            assert!((-1e-12..=1.0 + 1e-12).contains(&g), "{g}");
+        }
+    }
+
+    #[test]
+    fn steps_cover_the_bout_and_cadence_stays_in_range() {
+        let (_, steps, t_end) = straight_bout(7, 50.0);
+        let total: f64 = steps.iter().map(|s| s.length).sum();
+        assert!((total - 50.0).abs() < 1e-9, "{total}");
+        assert!(t_end > steps.last().unwrap().t);
+        let config = GaitConfig::default();
+        // Interior steps: cadence within range (first step is slower by design).
+        for w in steps[..steps.len() - 1].windows(2).skip(1) {
+            let cadence = 1.0 / (w[1].t - w[0].t);
+            assert!(
+                (config.cadence_min_hz - 1e-9..=config.cadence_max_hz + 1e-9).contains(&cadence),
+                "{cadence}"
+            );
+            assert!((0.5..0.9).contains(&w[1].length), "{}", w[1].length);
+        }
+    }
+
+    #[test]
+    fn progress_and_phase_are_monotone_and_hit_heel_strikes() {
+        let (gait, steps, t_end) = straight_bout(3, 20.0);
+        let mut last = gait.state(0.0);
+        let mut t = 0.0;
+        while t < t_end + 1.0 {
+            let s = gait.state(t);
+            assert!(s.s >= last.s - 1e-9, "s decreased at {t}");
+            if t < t_end {
+                assert!(s.phase >= last.phase - 1e-9, "phase decreased at {t}");
+            }
+            assert!(s.vertical <= 1e-12);
+            last = s;
+            t += 0.001;
+        }
+        let mut s = 0.0;
+        for (k, step) in steps.iter().enumerate() {
+            s += step.length;
+            let state = gait.state(step.t);
+            assert!((state.phase - k as f64).abs() < 1e-9);
+            assert!((state.s - s).abs() < 1e-9, "{} vs {s}", state.s);
+        }
+        let end = gait.state(t_end + 0.5);
+        assert_eq!(end.envelope, 0.0);
+        assert_eq!(end.vertical, 0.0);
+    }
+}
