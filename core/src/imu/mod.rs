@@ -32,6 +32,7 @@ mod read_getsensordata;
 mod read_humolire;
 mod read_oxford;
 mod resample;
+mod text;
 
 pub use detect::{detect_format, ImuFormat};
 pub use raw::{RawImu, RawSample};

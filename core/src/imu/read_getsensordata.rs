@@ -16,33 +16,54 @@
 use std::path::Path;
 
 use super::raw::{RawImu, RawSample, StreamBuilder, TimePolicy};
-use super::read_csv::{csv_reader, field_f64, next_record, record_line};
+use super::text::{as_text, column_count_error, data_lines, parse_fields, read_text, split_fields};
 use crate::{Error, Result};
 
 /// Tag of accelerometer lines.
-const ACC_TAG: &[u8] = b"ACCE";
+const ACC_TAG: &str = "ACCE";
 /// Tag of gyroscope lines.
-const GYRO_TAG: &[u8] = b"GYRO";
+const GYRO_TAG: &str = "GYRO";
 /// Length of every line-type tag.
 const TAG_LEN: usize = 4;
+/// Lines starting with this are comments.
+const COMMENT: char = '%';
 /// Fields of an ACCE/GYRO line without and with the accuracy field.
 const FIELD_COUNTS: [usize; 2] = [6, 7];
-/// Column names of ACCE lines after the tag.
-const ACC_COLUMNS: [&str; 5] = ["AppTimestamp", "SensorTimestamp", "Acc_X", "Acc_Y", "Acc_Z"];
-/// Column names of GYRO lines after the tag.
-const GYRO_COLUMNS: [&str; 5] = ["AppTimestamp", "SensorTimestamp", "Gyr_X", "Gyr_Y", "Gyr_Z"];
+/// Rough bytes per line, to size buffers.
+const BYTES_PER_LINE: usize = 60;
+/// Names of the fields of ACCE lines.
+const ACC_COLUMNS: [&str; 7] = [
+    "type",
+    "AppTimestamp",
+    "SensorTimestamp",
+    "Acc_X",
+    "Acc_Y",
+    "Acc_Z",
+    "Accuracy",
+];
+/// Names of the fields of GYRO lines.
+const GYRO_COLUMNS: [&str; 7] = [
+    "type",
+    "AppTimestamp",
+    "SensorTimestamp",
+    "Gyr_X",
+    "Gyr_Y",
+    "Gyr_Z",
+    "Accuracy",
+];
 
 /// Reads the ACCE and GYRO lines of a GetSensorData logfile.
 pub(super) fn read(path: &Path) -> Result<RawImu> {
-    let (mut reader, rows) = csv_reader(path, b';', b'%')?;
-    let mut record = csv::ByteRecord::new();
-    let mut acc = StreamBuilder::new(path, ACC_COLUMNS[1], TimePolicy::DropDuplicates, rows / 2);
-    let mut gyro = StreamBuilder::new(path, GYRO_COLUMNS[1], TimePolicy::DropDuplicates, rows / 2);
+    let bytes = read_text(path)?;
+    let text = as_text(&bytes);
+    let rows = bytes.len() / BYTES_PER_LINE / 2;
+    let mut acc = StreamBuilder::new(path, ACC_COLUMNS[2], TimePolicy::DropDuplicates, rows);
+    let mut gyro = StreamBuilder::new(path, GYRO_COLUMNS[2], TimePolicy::DropDuplicates, rows);
     let (mut acc_lines, mut gyro_lines) = (0usize, 0usize);
     let mut offset = f64::INFINITY;
-    while next_record(&mut reader, &mut record, path)? {
-        let line = record_line(&record);
-        let tag = record.get(0).unwrap_or_default();
+    let mut fields = [""; 8];
+    for (number, line) in data_lines(&text, COMMENT) {
+        let tag = line.split(';').next().unwrap_or("").trim();
         let (stream, columns) = match tag {
             ACC_TAG => {
                 acc_lines += 1;
@@ -52,45 +73,37 @@ pub(super) fn read(path: &Path) -> Result<RawImu> {
                 gyro_lines += 1;
                 (&mut gyro, &GYRO_COLUMNS)
             }
-            t if t.len() == TAG_LEN && t.iter().all(u8::is_ascii_uppercase) => continue,
+            t if t.len() == TAG_LEN && t.bytes().all(|b| b.is_ascii_uppercase()) => continue,
             _ => {
+                let shown: String = line.chars().take(40).collect();
                 return Err(Error::parse(
                     path,
-                    line,
+                    number,
                     "row",
                     format!(
                         "not a GetSensorData line: expected a four-letter type such as ACCE or \
-                         GYRO, found `{}`",
-                        String::from_utf8_lossy(tag)
+                         GYRO then `;`, found `{shown}`"
                     ),
-                ))
+                ));
             }
         };
-        let mut fields = record.len();
-        if fields > 1 && record.get(fields - 1).is_some_and(<[u8]>::is_empty) {
-            fields -= 1;
+        let mut count = split_fields(line, ';', &mut fields);
+        if count > 1 && fields.get(count - 1).is_some_and(|f| f.is_empty()) {
+            count -= 1; // trailing `;`
         }
-        if !FIELD_COUNTS.contains(&fields) {
-            return Err(Error::parse(
-                path,
-                line,
-                "row",
-                format!(
-                    "expected {} or {} fields ({};{};...), found {fields}",
-                    FIELD_COUNTS[0],
-                    FIELD_COUNTS[1],
-                    String::from_utf8_lossy(tag),
-                    columns.join(";"),
-                ),
-            ));
+        if !FIELD_COUNTS.contains(&count) {
+            let expected = format!(
+                "{} or {} fields ({})",
+                FIELD_COUNTS[0],
+                FIELD_COUNTS[1],
+                columns.join(";")
+            );
+            return Err(column_count_error(path, number, &expected, count));
         }
-        let mut values = [0.0; 5];
-        for (i, (value, name)) in values.iter_mut().zip(columns).enumerate() {
-            *value = field_f64(&record, i + 1, path, line, name)?;
-        }
-        let [app_t, sensor_t, x, y, z] = values;
+        let [app_t, sensor_t, x, y, z] =
+            parse_fields(&fields, [1, 2, 3, 4, 5], columns, path, number)?;
         offset = offset.min(app_t - sensor_t);
-        stream.push(line, sensor_t, [x, y, z])?;
+        stream.push(number, sensor_t, [x, y, z])?;
     }
     if acc_lines == 0 {
         return Err(Error::invalid(

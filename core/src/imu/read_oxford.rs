@@ -13,13 +13,21 @@
 use std::path::Path;
 
 use super::raw::{RawImu, StreamBuilder, TimePolicy};
-use super::read_csv::{csv_reader, field_f64, next_record, record_line};
+use super::text::{as_text, column_count_error, data_lines, read_text, split_fields};
+use crate::io::parse_f64;
 use crate::{Error, Result};
 
 /// Seconds per nanosecond.
 const SECONDS_PER_NS: f64 = 1e-9;
+/// Lines starting with this are comments.
+const COMMENT: char = '#';
+/// Rough bytes per row, to size buffers.
+const BYTES_PER_ROW: usize = 50;
+/// Columns of the widest layout.
+const MAX_COLUMNS: usize = 7;
 
-/// A column layout: names, and the indices of the accelerometer x, y, z columns.
+/// A column layout: names (every column after the timestamp must be numeric), and the
+/// columns of the accelerometer x, y, z.
 struct Layout {
     columns: &'static [&'static str],
     acc: [usize; 3],
@@ -46,59 +54,63 @@ const OPTIMISATION: Layout = Layout {
 
 /// Reads an Oxford step-counter accelerometer CSV.
 pub(super) fn read(path: &Path) -> Result<RawImu> {
-    let (mut reader, rows) = csv_reader(path, b',', b'#')?;
-    let mut record = csv::ByteRecord::new();
-    if !next_record(&mut reader, &mut record, path)? {
-        return Err(Error::invalid(path, "empty file: no samples"));
+    let bytes = read_text(path)?;
+    let text = as_text(&bytes);
+    let mut stream = StreamBuilder::new(
+        path,
+        WALK.columns[0],
+        TimePolicy::DropDuplicates,
+        bytes.len() / BYTES_PER_ROW,
+    );
+    let mut layout: Option<&Layout> = None;
+    let mut first_ns = 0i64;
+    let mut fields = [""; MAX_COLUMNS];
+    let mut values = [0.0; MAX_COLUMNS];
+    for (number, line) in data_lines(&text, COMMENT) {
+        let count = split_fields(line, ',', &mut fields);
+        let l = match layout {
+            Some(l) => l,
+            None => {
+                let l = [&WALK, &OPTIMISATION]
+                    .into_iter()
+                    .find(|l| l.columns.len() == count)
+                    .ok_or_else(|| {
+                        let expected = format!(
+                            "{} columns ({}) or {} ({})",
+                            WALK.columns.len(),
+                            WALK.columns.join(","),
+                            OPTIMISATION.columns.len(),
+                            OPTIMISATION.columns.join(",")
+                        );
+                        column_count_error(path, number, &expected, count)
+                    })?;
+                stream = StreamBuilder::new(
+                    path,
+                    l.columns[0],
+                    TimePolicy::DropDuplicates,
+                    bytes.len() / BYTES_PER_ROW,
+                );
+                first_ns = parse_ns(fields[0], path, number, l.columns[0])?;
+                *layout.insert(l)
+            }
+        };
+        if count != l.columns.len() {
+            let expected = format!(
+                "{} columns ({}) like the first row",
+                l.columns.len(),
+                l.columns.join(",")
+            );
+            return Err(column_count_error(path, number, &expected, count));
+        }
+        let ns = parse_ns(fields[0], path, number, l.columns[0])?;
+        for (i, (text, name)) in fields.iter().zip(l.columns).enumerate().skip(1) {
+            values[i] = parse_f64(text, path, number, name)?;
+        }
+        let t = (i128::from(ns) - i128::from(first_ns)) as f64 * SECONDS_PER_NS;
+        stream.push(number, t, l.acc.map(|i| values[i]))?;
     }
-    let layout = match record.len() {
-        n if n == WALK.columns.len() => &WALK,
-        n if n == OPTIMISATION.columns.len() => &OPTIMISATION,
-        n => {
-            return Err(Error::parse(
-                path,
-                record_line(&record),
-                "row",
-                format!(
-                    "expected {} columns ({}) or {} ({}), found {n}",
-                    WALK.columns.len(),
-                    WALK.columns.join(","),
-                    OPTIMISATION.columns.len(),
-                    OPTIMISATION.columns.join(",")
-                ),
-            ))
-        }
-    };
-    let time_field = layout.columns[0];
-    let mut stream = StreamBuilder::new(path, time_field, TimePolicy::DropDuplicates, rows);
-    let mut first_ns: Option<i64> = None;
-    let mut values = vec![0.0; layout.columns.len()];
-    loop {
-        let line = record_line(&record);
-        if record.len() != layout.columns.len() {
-            return Err(Error::parse(
-                path,
-                line,
-                "row",
-                format!(
-                    "expected {} columns ({}) like the first row, found {}",
-                    layout.columns.len(),
-                    layout.columns.join(","),
-                    record.len()
-                ),
-            ));
-        }
-        let ns = parse_ns(record.get(0).unwrap_or_default(), path, line, time_field)?;
-        for (i, name) in layout.columns.iter().enumerate().skip(1) {
-            values[i] = field_f64(&record, i, path, line, name)?;
-        }
-        let first = *first_ns.get_or_insert(ns);
-        let t = (i128::from(ns) - i128::from(first)) as f64 * SECONDS_PER_NS;
-        let [x, y, z] = layout.acc.map(|i| values[i]);
-        stream.push(line, t, [x, y, z])?;
-        if !next_record(&mut reader, &mut record, path)? {
-            break;
-        }
+    if layout.is_none() {
+        return Err(Error::invalid(path, "empty file: no samples"));
     }
     Ok(RawImu {
         source: path.to_path_buf(),
@@ -108,21 +120,15 @@ pub(super) fn read(path: &Path) -> Result<RawImu> {
 }
 
 /// Parses an integer nanosecond timestamp.
-fn parse_ns(bytes: &[u8], path: &Path, line: usize, field: &str) -> Result<i64> {
-    std::str::from_utf8(bytes)
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .ok_or_else(|| {
-            Error::parse(
-                path,
-                line,
-                field,
-                format!(
-                    "`{}` is not an integer nanosecond timestamp",
-                    String::from_utf8_lossy(bytes)
-                ),
-            )
-        })
+fn parse_ns(text: &str, path: &Path, line: usize, field: &str) -> Result<i64> {
+    text.parse().map_err(|_| {
+        Error::parse(
+            path,
+            line,
+            field,
+            format!("`{text}` is not an integer nanosecond timestamp"),
+        )
+    })
 }
 
 #[cfg(test)]
