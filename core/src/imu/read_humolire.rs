@@ -9,6 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use super::raw::{RawImu, RawSample, StreamBuilder, TimePolicy};
+use super::text::{as_text, read_text};
 use crate::io::parse_f64;
 use crate::{Error, Result};
 
@@ -59,8 +60,8 @@ pub(super) fn read(path: &Path) -> Result<RawImu> {
 
 /// Reads one `*-calibrated.txt` file.
 fn read_sensor_file(path: &Path) -> Result<Vec<RawSample>> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let text = String::from_utf8_lossy(&bytes);
+    let bytes = read_text(path)?;
+    let text = as_text(&bytes);
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
     for (number, line) in lines.by_ref().take(HEADER_LINES) {
         if number == HEADER_LINES && !line.trim_start().starts_with(COLUMNS_LINE_START) {

@@ -16,9 +16,15 @@ pub(super) fn read_text(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| Error::io(path, e))
 }
 
-/// The text of `bytes`, borrowing when it is valid UTF-8.
+/// The text of `bytes`, borrowed when it is valid UTF-8 (checked on the fast path of
+/// `str::from_utf8`); otherwise invalid sequences are replaced by U+FFFD, so a field holding one
+/// fails number parsing with its line, while ignored lines (e.g. GetSensorData `WIFI` names)
+/// may hold any bytes.
 pub(super) fn as_text(bytes: &[u8]) -> Cow<'_, str> {
-    String::from_utf8_lossy(bytes)
+    match std::str::from_utf8(bytes) {
+        Ok(text) => Cow::Borrowed(text),
+        Err(_) => String::from_utf8_lossy(bytes),
+    }
 }
 
 /// The lines of `text` that are neither blank nor start with `comment` (after leading
