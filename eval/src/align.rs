@@ -189,15 +189,22 @@ pub fn umeyama(
 pub fn start_alignment(
     reference: &[RefPoint],
     estimate: &[EstimatePoint],
+    origin: Option<Vector3<f64>>,
 ) -> Result<Similarity, String> {
     let (Some(r0), Some(e0)) = (reference.first(), estimate.first()) else {
         return Err("empty trajectory".into());
     };
-    let t_a = r0.t.max(e0.t);
-    let (Some(ref_a), Some((est_a, _))) =
-        (reference_at(reference, t_a), estimate_at(estimate, t_a))
-    else {
-        return Err(format!("no common time at the anchor t = {t_a:.3} s"));
+    let (t_a, ref_a, est_a) = match origin {
+        Some(o) => (r0.t, r0.position(), o),
+        None => {
+            let t_a = r0.t.max(e0.t);
+            let (Some(ref_a), Some((est_a, _))) =
+                (reference_at(reference, t_a), estimate_at(estimate, t_a))
+            else {
+                return Err(format!("no common time at the anchor t = {t_a:.3} s"));
+            };
+            (t_a, ref_a, est_a)
+        }
     };
     let horizontal = |v: Vector3<f64>| v.x.hypot(v.y);
     let seg_end = reference
@@ -237,12 +244,13 @@ pub fn fit_alignment(
     pairs: &[Pair],
     reference: &[RefPoint],
     estimate: &[EstimatePoint],
+    origin: Option<Vector3<f64>>,
 ) -> Result<Similarity, String> {
     let src: Vec<Vector3<f64>> = pairs.iter().map(|p| p.estimate).collect();
     let dst: Vec<Vector3<f64>> = pairs.iter().map(|p| p.reference).collect();
     match mode {
         AlignMode::None => Ok(Similarity::identity()),
-        AlignMode::Start => start_alignment(reference, estimate),
+        AlignMode::Start => start_alignment(reference, estimate, origin),
         AlignMode::Se2 => umeyama(&src, &dst, 2, false),
         AlignMode::Sim2 => umeyama(&src, &dst, 2, true),
         AlignMode::Se3 => umeyama(&src, &dst, 3, false),
@@ -346,10 +354,18 @@ mod tests {
                 id: None,
             },
         ];
-        let a = start_alignment(&refs, &est).unwrap();
+        let a = start_alignment(&refs, &est, None).unwrap();
         assert!((a.yaw_deg() - 90.0).abs() < 1e-9);
         // Anchor at t = 1: reference interpolated at (10, 4.8), estimate at the origin.
         assert!((a.apply(&est[0].position) - Vector3::new(10.0, 4.8, 0.0)).norm() < 1e-12);
         assert!((a.apply(&est[4].position) - Vector3::new(10.0, 8.8, 0.0)).norm() < 1e-12);
+        // With an origin one metre behind the first point, the origin lands on the reference
+        // start (10, 4) at t = 0 and the heading comes from origin -> estimate at t = 5.
+        let a = start_alignment(&refs, &est, Some(Vector3::new(-1.0, 0.0, 0.0))).unwrap();
+        assert!((a.yaw_deg() - 90.0).abs() < 1e-9);
+        assert!(
+            (a.apply(&Vector3::new(-1.0, 0.0, 0.0)) - Vector3::new(10.0, 4.0, 0.0)).norm() < 1e-12
+        );
+        assert!((a.apply(&est[4].position) - Vector3::new(10.0, 9.0, 0.0)).norm() < 1e-12);
     }
 }

@@ -40,6 +40,10 @@ pub struct Estimate {
     pub format: EstimateFormat,
     /// Points in time order.
     pub points: Vec<EstimatePoint>,
+    /// Where the estimate starts before its first point, when the format says: for a
+    /// trajectory CSV the position before the first step (first row minus its step vector
+    /// `step_length · (cos heading, sin heading)`); `None` for TUM.
+    pub origin: Option<Vector3<f64>>,
 }
 
 impl Estimate {
@@ -97,30 +101,45 @@ pub fn detect_estimate_format(path: &Path) -> Result<EstimateFormat> {
 /// I/O and parse errors naming file, line and field.
 pub fn load_estimate(path: &Path, label: Option<String>) -> Result<Estimate> {
     let format = detect_estimate_format(path)?;
-    let points = match format {
-        EstimateFormat::TrajectoryCsv => read_trajectory_csv(path)?
-            .iter()
-            .map(|s| EstimatePoint {
-                t: s.t,
-                position: Vector3::new(s.x, s.y, 0.0),
-                step: s.step,
-            })
-            .collect(),
-        EstimateFormat::Tum => read_tum(path)?
-            .iter()
-            .enumerate()
-            .map(|(k, p)| EstimatePoint {
-                t: p.t,
-                position: p.position,
-                step: k,
-            })
-            .collect(),
+    let (points, origin) = match format {
+        EstimateFormat::TrajectoryCsv => {
+            let steps = read_trajectory_csv(path)?;
+            let origin = steps.first().map(|s| {
+                Vector3::new(
+                    s.x - s.step_length * s.heading.cos(),
+                    s.y - s.step_length * s.heading.sin(),
+                    0.0,
+                )
+            });
+            let points = steps
+                .iter()
+                .map(|s| EstimatePoint {
+                    t: s.t,
+                    position: Vector3::new(s.x, s.y, 0.0),
+                    step: s.step,
+                })
+                .collect();
+            (points, origin)
+        }
+        EstimateFormat::Tum => {
+            let points = read_tum(path)?
+                .iter()
+                .enumerate()
+                .map(|(k, p)| EstimatePoint {
+                    t: p.t,
+                    position: p.position,
+                    step: k,
+                })
+                .collect();
+            (points, None)
+        }
     };
     Ok(Estimate {
         label: label.unwrap_or_else(|| default_label(path)),
         source: path.to_path_buf(),
         format,
         points,
+        origin,
     })
 }
 
@@ -141,11 +160,13 @@ mod tests {
         assert_eq!(e.label, "pdr_walk");
         assert_eq!(e.format, EstimateFormat::TrajectoryCsv);
         assert!((e.distance() - 0.7).abs() < 1e-12);
+        assert!((e.origin.unwrap() - Vector3::zeros()).norm() < 1e-12);
         let tum = dir.path().join("est.tum");
         std::fs::write(&tum, "# c\n1 0 0 0 0 0 0 1\n2 3 4 0 0 0 0 1\n").unwrap();
         let e = load_estimate(&tum, Some("X".into())).unwrap();
         assert_eq!((e.label.as_str(), e.format), ("X", EstimateFormat::Tum));
         assert!((e.distance() - 5.0).abs() < 1e-12);
         assert_eq!(e.points[1].step, 1);
+        assert!(e.origin.is_none());
     }
 }

@@ -5,8 +5,9 @@
 //! formed by [`associate`]; the alignment is fitted on those pairs (or on the start for
 //! `start`) and applied to the estimate; each pair's error is the distance ([`ErrorDims`])
 //! between the aligned estimate and the reference. The loop error, defined only when the
-//! reference is a loop, is the same distance between the aligned estimate's last point and the
-//! reference's last point. `distance` is the path length of the estimate as given (before any
+//! reference is a loop and the estimate runs to within [`LOOP_END_MAX_GAP_S`] of the reference's
+//! last time (it walked the whole loop), is the same distance between the aligned estimate's last
+//! point and the reference's last point. `distance` is the path length of the estimate as given (before any
 //! scale correction). Per-step errors: for dense (TUM) references, the reference interpolated at
 //! every estimate time; for marker references, the error at each marker, with the step count
 //! there.
@@ -19,6 +20,10 @@ use crate::error::{EvalError, Result};
 use crate::estimate::{Estimate, EstimatePoint};
 use crate::metrics::{error_stats, ErrorDims, ErrorStats};
 use crate::reference::{Reference, LOOP_THRESHOLD_M};
+
+/// An estimate ending more than this before the reference's last time has not walked the whole
+/// loop and gets no loop error, seconds. It allows for standing still after the last step.
+pub const LOOP_END_MAX_GAP_S: f64 = 5.0;
 
 /// Options of an evaluation. The defaults are evo's conventions (no alignment, 0.01 s nearest
 /// association window) with the paper's horizontal errors and linear interpolation.
@@ -90,8 +95,10 @@ pub struct EstimateResult {
     pub ref_from_est: Similarity,
     /// Statistics of the pair errors.
     pub stats: ErrorStats,
-    /// Loop error, metres; `None` when the reference is not a loop.
+    /// Loop error, metres; `None` when the reference is not a loop or the estimate stops early.
     pub loop_error: Option<f64>,
+    /// Why `loop_error` is `None`, when it is.
+    pub loop_note: Option<String>,
     /// Path length of the estimate, metres.
     pub distance: f64,
     /// Reference points that could not be paired.
@@ -104,6 +111,8 @@ pub struct EstimateResult {
     pub step_errors: Vec<StepError>,
     /// The aligned estimate, times in the reference clock.
     pub aligned: Vec<EstimatePoint>,
+    /// The aligned origin of the estimate (see [`Estimate::origin`]).
+    pub aligned_origin: Option<nalgebra::Vector3<f64>>,
 }
 
 /// The evaluation of every estimate against one reference.
@@ -190,12 +199,18 @@ fn evaluate_one(
             ),
         });
     }
-    let ref_from_est = fit_alignment(cfg.align, &assoc.pairs, &reference.points, &shifted)
-        .map_err(|message| EvalError::Alignment {
-            label: estimate.label.clone(),
-            alignment: cfg.align.name().into(),
-            message,
-        })?;
+    let ref_from_est = fit_alignment(
+        cfg.align,
+        &assoc.pairs,
+        &reference.points,
+        &shifted,
+        estimate.origin,
+    )
+    .map_err(|message| EvalError::Alignment {
+        label: estimate.label.clone(),
+        alignment: cfg.align.name().into(),
+        message,
+    })?;
     let aligned: Vec<EstimatePoint> = shifted
         .iter()
         .map(|p| EstimatePoint {
@@ -221,9 +236,19 @@ fn evaluate_one(
     })?;
     let ref_last = reference.points[reference.points.len() - 1].position();
     let est_last = aligned[aligned.len() - 1].position;
-    let loop_error = reference
-        .is_loop
-        .then(|| cfg.errors.distance(&est_last, &ref_last));
+    let (_, ref_end_t) = reference.span();
+    let est_end_t = aligned[aligned.len() - 1].t;
+    let (loop_error, loop_note) = if !reference.is_loop {
+        (None, Some("the reference is not a loop".to_owned()))
+    } else if est_end_t < ref_end_t - LOOP_END_MAX_GAP_S {
+        let note = format!(
+            "the estimate ends {:.3} s before the reference (more than {LOOP_END_MAX_GAP_S} s): it did not walk the whole loop",
+            ref_end_t - est_end_t
+        );
+        (None, Some(note))
+    } else {
+        (Some(cfg.errors.distance(&est_last, &ref_last)), None)
+    };
     let step_errors = if reference.format.is_dense() {
         aligned
             .iter()
@@ -252,12 +277,14 @@ fn evaluate_one(
         ref_from_est,
         stats,
         loop_error,
+        loop_note,
         distance: estimate.distance(),
         dropped: assoc.dropped,
         pairs,
         errors,
         step_errors,
         aligned,
+        aligned_origin: estimate.origin.map(|o| ref_from_est.apply(&o)),
     })
 }
 
@@ -314,6 +341,7 @@ mod tests {
             source: "w.csv".into(),
             format: EstimateFormat::TrajectoryCsv,
             points,
+            origin: None,
         }
     }
 

@@ -9,6 +9,8 @@ pub mod error;
 pub mod estimate;
 pub mod evaluate;
 pub mod metrics;
+pub mod plot;
 pub mod reference;
+pub mod report;
 pub mod sync;
 pub mod synthetic;

@@ -144,6 +144,31 @@ pub fn spike_offset(
     Ok(spike(reference, reference_path)? - spike(phone, phone_path)?)
 }
 
+/// Rate the IMU files are resampled to for spike detection, Hz: fine enough to time a spike to
+/// 5 ms, above the rate of phone and LiDAR IMUs' spike bandwidth.
+pub const SYNC_RESAMPLE_HZ: f64 = 200.0;
+
+/// Reads both IMU files (any format [`reloc_pdr_core::imu::load`] detects, resampled to
+/// [`SYNC_RESAMPLE_HZ`]) and returns [`spike_offset`].
+///
+/// # Errors
+/// Read errors naming the file; [`EvalError::Sync`] when a recording has no spike.
+pub fn spike_offset_from_files(
+    phone_path: &std::path::Path,
+    reference_path: &std::path::Path,
+    cfg: &SpikeConfig,
+) -> Result<f64> {
+    let phone = reloc_pdr_core::imu::load(phone_path, None, SYNC_RESAMPLE_HZ)?;
+    let reference = reloc_pdr_core::imu::load(reference_path, None, SYNC_RESAMPLE_HZ)?;
+    spike_offset(
+        &phone.samples,
+        phone_path,
+        &reference.samples,
+        reference_path,
+        cfg,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -33,21 +33,77 @@ struct Case {
 
 const CASES: [Case; 8] = [
     // evo_ape tum GT freiburg1_xyz-rgbdslam.txt -r trans_part
-    Case { estimate: "freiburg1_xyz-rgbdslam.txt", align: AlignMode::None, errors: ErrorDims::Full3d, n: 785, rmse: 0.020079418378506592, max: 0.04328943388403233 },
+    Case {
+        estimate: "freiburg1_xyz-rgbdslam.txt",
+        align: AlignMode::None,
+        errors: ErrorDims::Full3d,
+        n: 785,
+        rmse: 0.020079418378506592,
+        max: 0.04328943388403233,
+    },
     // ... --project_to_plane xy
-    Case { estimate: "freiburg1_xyz-rgbdslam.txt", align: AlignMode::None, errors: ErrorDims::Horizontal, n: 785, rmse: 0.01859124551773326, max: 0.041145655542231964 },
+    Case {
+        estimate: "freiburg1_xyz-rgbdslam.txt",
+        align: AlignMode::None,
+        errors: ErrorDims::Horizontal,
+        n: 785,
+        rmse: 0.01859124551773326,
+        max: 0.041145655542231964,
+    },
     // ... -a
-    Case { estimate: "freiburg1_xyz-rgbdslam.txt", align: AlignMode::Se3, errors: ErrorDims::Full3d, n: 785, rmse: 0.013470088849733695, max: 0.03475954589500904 },
+    Case {
+        estimate: "freiburg1_xyz-rgbdslam.txt",
+        align: AlignMode::Se3,
+        errors: ErrorDims::Full3d,
+        n: 785,
+        rmse: 0.013470088849733695,
+        max: 0.03475954589500904,
+    },
     // ... -a --project_to_plane xy
-    Case { estimate: "freiburg1_xyz-rgbdslam.txt", align: AlignMode::Se3, errors: ErrorDims::Horizontal, n: 785, rmse: 0.012567861189447221, max: 0.03449981156753583 },
+    Case {
+        estimate: "freiburg1_xyz-rgbdslam.txt",
+        align: AlignMode::Se3,
+        errors: ErrorDims::Horizontal,
+        n: 785,
+        rmse: 0.012567861189447221,
+        max: 0.03449981156753583,
+    },
     // evo_ape tum GT freiburg1_xyz-rgbdslam_drift_short.txt -r trans_part
-    Case { estimate: "freiburg1_xyz-rgbdslam_drift_short.txt", align: AlignMode::None, errors: ErrorDims::Full3d, n: 40, rmse: 0.13200215912495522, max: 0.18940887120195826 },
+    Case {
+        estimate: "freiburg1_xyz-rgbdslam_drift_short.txt",
+        align: AlignMode::None,
+        errors: ErrorDims::Full3d,
+        n: 40,
+        rmse: 0.13200215912495522,
+        max: 0.18940887120195826,
+    },
     // ... --project_to_plane xy
-    Case { estimate: "freiburg1_xyz-rgbdslam_drift_short.txt", align: AlignMode::None, errors: ErrorDims::Horizontal, n: 40, rmse: 0.10940314905168405, max: 0.15900257701056297 },
+    Case {
+        estimate: "freiburg1_xyz-rgbdslam_drift_short.txt",
+        align: AlignMode::None,
+        errors: ErrorDims::Horizontal,
+        n: 40,
+        rmse: 0.10940314905168405,
+        max: 0.15900257701056297,
+    },
     // ... -a
-    Case { estimate: "freiburg1_xyz-rgbdslam_drift_short.txt", align: AlignMode::Se3, errors: ErrorDims::Full3d, n: 40, rmse: 0.00818994618832733, max: 0.014787409707189437 },
+    Case {
+        estimate: "freiburg1_xyz-rgbdslam_drift_short.txt",
+        align: AlignMode::Se3,
+        errors: ErrorDims::Full3d,
+        n: 40,
+        rmse: 0.00818994618832733,
+        max: 0.014787409707189437,
+    },
     // ... -a --project_to_plane xy
-    Case { estimate: "freiburg1_xyz-rgbdslam_drift_short.txt", align: AlignMode::Se3, errors: ErrorDims::Horizontal, n: 40, rmse: 0.006824751937951207, max: 0.012964312914579532 },
+    Case {
+        estimate: "freiburg1_xyz-rgbdslam_drift_short.txt",
+        align: AlignMode::Se3,
+        errors: ErrorDims::Horizontal,
+        n: 40,
+        rmse: 0.006824751937951207,
+        max: 0.012964312914579532,
+    },
 ];
 
 #[test]
@@ -68,9 +124,23 @@ fn ape_matches_evo() {
         let ev = evaluate(&reference, &[estimate], &cfg).unwrap();
         let s = ev.results[0].stats;
         let what = format!("{} {:?} {:?}", case.estimate, case.align, case.errors);
-        eprintln!("{what}: |drmse| {:.1e} |dmax| {:.1e}", (s.rmse - case.rmse).abs(), (s.max - case.max).abs());
+        eprintln!(
+            "{what}: |drmse| {:.1e} |dmax| {:.1e}",
+            (s.rmse - case.rmse).abs(),
+            (s.max - case.max).abs()
+        );
         assert_eq!(s.n, case.n, "{what}: pair count");
-        assert!((s.rmse - case.rmse).abs() < TOLERANCE_M, "{what}: rmse {} vs evo {}", s.rmse, case.rmse);
-        assert!((s.max - case.max).abs() < TOLERANCE_M, "{what}: max {} vs evo {}", s.max, case.max);
+        assert!(
+            (s.rmse - case.rmse).abs() < TOLERANCE_M,
+            "{what}: rmse {} vs evo {}",
+            s.rmse,
+            case.rmse
+        );
+        assert!(
+            (s.max - case.max).abs() < TOLERANCE_M,
+            "{what}: max {} vs evo {}",
+            s.max,
+            case.max
+        );
     }
 }
