@@ -1,0 +1,251 @@
+//! End-to-end tests of `reloc-pdr eval` on small synthetic files with known errors, and its
+//! behaviour on bad input (clear error naming the file, non-zero exit, no output files).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_reloc-pdr"))
+}
+
+/// Markers: one before the estimate starts (dropped), then a loop ending 0.5 m from its start.
+const MARKERS: &str = "t,x,y,id\n0.5,0,0,M0\n1,0,0,M1\n2,5,0,M2\n3,5,5,M3\n4,0,0.5,M4\n";
+/// Steps at the marker times, off by (0.3, 0.4), (0, 1.2), (0, 0) and (-0.5, 1.2):
+/// errors 0.5, 1.2, 0, 1.3 m; RMSE sqrt((0.25 + 1.44 + 0 + 1.69) / 4) = sqrt(0.845);
+/// loop error |(-0.5, 1.7) - (0, 0.5)| = 1.3 m.
+const ESTIMATE: &str = "t,step,x,y,heading,step_length\n\
+                        1,0,0.3,0.4,0,0.7\n2,1,5,1.2,0,0.7\n3,2,5,5,0,0.7\n4,3,-0.5,1.7,0,0.7\n";
+
+struct Files {
+    dir: tempfile::TempDir,
+}
+
+impl Files {
+    fn new() -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("markers.csv"), MARKERS).unwrap();
+        std::fs::write(dir.path().join("pdr.csv"), ESTIMATE).unwrap();
+        Files { dir }
+    }
+    fn path(&self, name: &str) -> PathBuf {
+        self.dir.path().join(name)
+    }
+}
+
+fn run(args: &[&Path]) -> Output {
+    let mut c = bin();
+    c.arg("eval");
+    for a in args {
+        c.arg(a);
+    }
+    c.output().unwrap()
+}
+
+fn out_files(dir: &Path) -> Vec<String> {
+    match std::fs::read_dir(dir) {
+        Ok(rd) => rd
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect(),
+        Err(_) => Vec::new(),
+    }
+}
+
+#[test]
+fn known_errors_end_to_end() {
+    let f = Files::new();
+    let out = f.path("out");
+    let o = run(&[
+        "--reference".as_ref(),
+        &f.path("markers.csv"),
+        "--estimate".as_ref(),
+        &f.path("pdr.csv"),
+        "--label".as_ref(),
+        "PDR".as_ref(),
+        "--out".as_ref(),
+        &out,
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        stdout.contains("| PDR | **0.9192** | **1.3000** | **1.3000** |"),
+        "{stdout}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let e = &json["estimates"][0];
+    assert!(
+        (e["rmse"].as_f64().unwrap() - 0.845f64.sqrt()).abs() < 1e-12,
+        "{e}"
+    );
+    assert!((e["max"].as_f64().unwrap() - 1.3).abs() < 1e-12);
+    assert!((e["mean"].as_f64().unwrap() - 0.75).abs() < 1e-12);
+    assert!((e["median"].as_f64().unwrap() - 0.85).abs() < 1e-12);
+    assert!((e["loop_error"].as_f64().unwrap() - 1.3).abs() < 1e-12);
+    assert_eq!(e["n"], 4);
+    assert_eq!(e["dropped"], 1);
+    assert_eq!(e["label"], "PDR");
+    assert_eq!(json["alignment"], "none");
+    assert_eq!(json["reference"]["loop"], true);
+    let mut files = out_files(&out);
+    files.sort();
+    assert_eq!(
+        files,
+        [
+            "error_cdf.png",
+            "error_cdf.svg",
+            "error_vs_step.png",
+            "error_vs_step.svg",
+            "metrics.json",
+            "table.csv",
+            "table.md",
+            "table.tex",
+            "trajectories.png",
+            "trajectories.svg"
+        ]
+    );
+    let csv = std::fs::read_to_string(out.join("table.csv")).unwrap();
+    assert_eq!(
+        csv,
+        "method,RMSE(m),Max Error(m),Loop Error(m)\nPDR,0.9192,1.3000,1.3000\n"
+    );
+    let png = std::fs::read(out.join("trajectories.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+}
+
+#[test]
+fn mismatched_label_count_is_an_error() {
+    let f = Files::new();
+    let out = f.path("out");
+    let o = run(&[
+        "--reference".as_ref(),
+        &f.path("markers.csv"),
+        "--estimate".as_ref(),
+        &f.path("pdr.csv"),
+        "--label".as_ref(),
+        "A".as_ref(),
+        "--label".as_ref(),
+        "B".as_ref(),
+        "--out".as_ref(),
+        &out,
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("2 --label for 1 --estimate"), "{err}");
+    assert!(out_files(&out).is_empty());
+}
+
+#[test]
+fn missing_estimate_names_the_file() {
+    let f = Files::new();
+    let out = f.path("out");
+    let missing = f.path("nope.csv");
+    let o = run(&[
+        "--reference".as_ref(),
+        &f.path("markers.csv"),
+        "--estimate".as_ref(),
+        &missing,
+        "--out".as_ref(),
+        &out,
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("nope.csv"), "{err}");
+    assert!(out_files(&out).is_empty());
+}
+
+#[test]
+fn malformed_marker_row_names_file_line_and_field() {
+    let f = Files::new();
+    std::fs::write(f.path("markers.csv"), "t,x,y\n1,0,0\n2,five,0\n3,5,5\n").unwrap();
+    let out = f.path("out");
+    let o = run(&[
+        "--reference".as_ref(),
+        &f.path("markers.csv"),
+        "--estimate".as_ref(),
+        &f.path("pdr.csv"),
+        "--out".as_ref(),
+        &out,
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("markers.csv:3") && err.contains("`x`") && err.contains("five"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(out_files(&out).is_empty());
+}
+
+#[test]
+fn no_time_overlap_is_an_error() {
+    let f = Files::new();
+    let out = f.path("out");
+    let o = run(&[
+        "--reference".as_ref(),
+        &f.path("markers.csv"),
+        "--estimate".as_ref(),
+        &f.path("pdr.csv"),
+        "--time-offset".as_ref(),
+        "100".as_ref(),
+        "--out".as_ref(),
+        &out,
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("estimate `pdr`") && err.contains("no reference point pairs"),
+        "{err}"
+    );
+    assert!(out_files(&out).is_empty());
+}
+
+#[test]
+fn humolire_walk_with_start_alignment() {
+    let Some(walk) = reloc_pdr_core::shared_data::shared_path("data/humolire/user1/square_2x")
+    else {
+        return;
+    };
+    // A synthetic estimate in its own frame: the square's marker path rotated by 90 degrees and
+    // moved, sampled at the marker times. `start` must undo the rotation and translation.
+    let f = Files::new();
+    let r = reloc_pdr_eval::reference::read_humolire(&walk).unwrap();
+    let p0 = &r.points[0];
+    let mut csv = String::from("t,step,x,y,heading,step_length\n");
+    let mut prev = (0.0, 0.0);
+    for (k, p) in r.points.iter().enumerate().skip(1) {
+        // local frame: x_local = y - y0, y_local = -(x - x0)  (rotation by -90 degrees)
+        let (x, y) = (p.y - p0.y, -(p.x - p0.x));
+        let (dx, dy): (f64, f64) = (x - prev.0, y - prev.1);
+        csv.push_str(&format!(
+            "{},{},{x},{y},{},{}\n",
+            p.t,
+            k - 1,
+            dy.atan2(dx),
+            dx.hypot(dy)
+        ));
+        prev = (x, y);
+    }
+    std::fs::write(f.path("walk.csv"), csv).unwrap();
+    let out = f.path("out");
+    let o = run(&[
+        "--reference".as_ref(),
+        &walk,
+        "--estimate".as_ref(),
+        &f.path("walk.csv"),
+        "--align".as_ref(),
+        "start".as_ref(),
+        "--out".as_ref(),
+        &out,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let e = &json["estimates"][0];
+    assert!(e["rmse"].as_f64().unwrap() < 1e-9, "{e}");
+    assert!(
+        (e["ref_from_est"]["yaw_deg"].as_f64().unwrap() - 90.0).abs() < 1e-9,
+        "{e}"
+    );
+    assert_eq!(e["n"], 8);
+    assert_eq!(json["reference"]["format"], "humolire");
+}
