@@ -60,10 +60,15 @@ pub struct FusionConfig {
     pub max_fix_interval_s: f64,
     /// Walking direction = camera yaw + this offset (the phone's mounting), radians.
     pub mount_offset_rad: f64,
-    /// PDR along-track sigma per step, metres.
+    /// Paper model: PDR along-track sigma per step, metres (covers the uncorrected heading
+    /// drift too).
     pub pdr_sigma_along_m: f64,
-    /// PDR cross-track sigma per step, metres.
+    /// Paper model: PDR cross-track sigma per step, metres.
     pub pdr_sigma_cross_m: f64,
+    /// Heading model: PDR along-track sigma per step, metres.
+    pub heading_sigma_along_m: f64,
+    /// Heading model: PDR cross-track sigma per step, metres.
+    pub heading_sigma_cross_m: f64,
     /// Heading model: random-walk sigma of the heading offset per step, radians.
     pub offset_sigma_rad: f64,
     /// Heading model: walking-direction sigma of a fix at `fix_reference_inliers`, radians.
@@ -78,7 +83,10 @@ pub struct FusionConfig {
 
 impl Default for FusionConfig {
     /// The paper's choices (inliers > 25, Tukey 4.685) with noise levels for a handheld phone:
-    /// fixes of 0.5 m at 100 inliers, PDR steps of 0.1 m, gyro-bias drift 0.005 rad per step.
+    /// fixes of 0.5 m at 100 inliers; PDR steps of 0.25 m in the paper model (whose increments
+    /// carry the heading drift) and 0.1 m in the heading model (which estimates it, with a
+    /// 0.005 rad per step random walk of the offset). Tuned on the synthetic streams of
+    /// [`super::synthetic`] (2% PDR drift, fixes every 3 steps).
     fn default() -> Self {
         FusionConfig {
             model: FusionModel::Heading,
@@ -89,8 +97,10 @@ impl Default for FusionConfig {
             kernel_c: TUKEY_DEFAULT_C,
             max_fix_interval_s: 1.0,
             mount_offset_rad: 0.0,
-            pdr_sigma_along_m: 0.1,
-            pdr_sigma_cross_m: 0.1,
+            pdr_sigma_along_m: 0.25,
+            pdr_sigma_cross_m: 0.25,
+            heading_sigma_along_m: 0.1,
+            heading_sigma_cross_m: 0.1,
             offset_sigma_rad: 0.005,
             yaw_sigma_rad: 0.1,
             use_fix_yaw: true,
@@ -112,6 +122,8 @@ impl FusionConfig {
             ("max_fix_interval_s", self.max_fix_interval_s),
             ("pdr_sigma_along_m", self.pdr_sigma_along_m),
             ("pdr_sigma_cross_m", self.pdr_sigma_cross_m),
+            ("heading_sigma_along_m", self.heading_sigma_along_m),
+            ("heading_sigma_cross_m", self.heading_sigma_cross_m),
             ("offset_sigma_rad", self.offset_sigma_rad),
             ("yaw_sigma_rad", self.yaw_sigma_rad),
             ("dw_half_weight_inliers", self.dw_half_weight_inliers),
@@ -124,7 +136,9 @@ impl FusionConfig {
             }
         }
         if !self.mount_offset_rad.is_finite() {
-            return Err(Error::Config("fusion.mount_offset_rad must be finite".into()));
+            return Err(Error::Config(
+                "fusion.mount_offset_rad must be finite".into(),
+            ));
         }
         self.robust_kernel().validate()?;
         self.smoother.validate()
@@ -208,7 +222,11 @@ mod tests {
             fix_sigma_m: -1.0,
             ..FusionConfig::default()
         };
-        assert!(c.validate().unwrap_err().to_string().contains("fix_sigma_m"));
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("fix_sigma_m"));
         c.fix_sigma_m = 0.5;
         c.kernel_c = 0.0;
         assert!(c.validate().is_err());

@@ -250,7 +250,10 @@ mod tests {
         write_factor_log(&p, &rows).unwrap();
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.contains("\nupdate,1,,,,,,,\n"), "{text}");
-        assert!(text.contains("prior2,1,,1,2,0.7,0.7,tukey,4.685\n"), "{text}");
+        assert!(
+            text.contains("prior2,1,,1,2,0.7,0.7,tukey,4.685\n"),
+            "{text}"
+        );
         assert!(text.contains(",none,\n"), "{text}");
         assert_eq!(read_factor_log(&p).unwrap(), rows);
     }

@@ -448,8 +448,8 @@ fn heading_step(config: &FusionConfig, length: f64, heading: f64) -> HeadingStep
     HeadingStep {
         length,
         heading,
-        sigma_along: config.pdr_sigma_along_m,
-        sigma_cross: config.pdr_sigma_cross_m,
+        sigma_along: config.heading_sigma_along_m,
+        sigma_cross: config.heading_sigma_cross_m,
         sigma_offset: config.offset_sigma_rad,
     }
 }

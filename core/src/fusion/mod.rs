@@ -10,6 +10,7 @@
 //! - [`attach`]: fixes to the nearest step; reported drops.
 //! - [`methods`]: `pdr`, `dw`, `ours-paper`, `ours-heading` on the same stream.
 //! - [`engine`]: the fusion thread and [`run`].
+//! - [`synthetic`]: observation streams with known truth for tests and benchmarks.
 
 pub mod attach;
 pub mod batch;
@@ -22,6 +23,7 @@ pub mod observations;
 pub mod replay;
 pub mod robust;
 pub mod smoother;
+pub mod synthetic;
 
 pub use config::{FusionConfig, FusionModel};
 pub use engine::{run, Event, Fusion, FusionOutput, FusionSummary, FusionThread};

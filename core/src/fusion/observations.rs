@@ -121,7 +121,11 @@ pub fn read_observations(path: &Path) -> Result<Observations> {
                 path,
                 line,
                 "row",
-                format!("{} fields, expected {}", rec.len(), OBSERVATIONS_HEADER.len()),
+                format!(
+                    "{} fields, expected {}",
+                    rec.len(),
+                    OBSERVATIONS_HEADER.len()
+                ),
             ));
         }
         let mut v = [0.0; 8];
