@@ -119,6 +119,22 @@ fn insert(s: &mut Point2Smoother, row: &LogRow, line: usize, source: &Path) -> R
 /// # Errors
 /// A row that does not fit the chain, or a graph that is not determined at an update.
 pub fn replay(rows: &[LogRow], config: SmootherConfig, source: &Path) -> Result<Replay> {
+    let (s, micros) = replay_into(rows, config, source)?;
+    let stats = TimingStats::from_micros(micros, s.len(), s.factor_count());
+    let estimates = s.estimates().iter().map(|v| [v[0], v[1]]).collect();
+    Ok(Replay { estimates, stats })
+}
+
+/// Replays `rows` and returns the smoother after the last update with the per-update times
+/// (microseconds).
+///
+/// # Errors
+/// As [`replay`].
+pub fn replay_into(
+    rows: &[LogRow],
+    config: SmootherConfig,
+    source: &Path,
+) -> Result<(Point2Smoother, Vec<f64>)> {
     let mut s = Point2Smoother::new(config)?;
     let mut micros = Vec::new();
     let mut start = Instant::now();
@@ -130,9 +146,7 @@ pub fn replay(rows: &[LogRow], config: SmootherConfig, source: &Path) -> Result<
             start = Instant::now();
         }
     }
-    let stats = TimingStats::from_micros(micros, s.len(), s.factor_count());
-    let estimates = s.estimates().iter().map(|v| [v[0], v[1]]).collect();
-    Ok(Replay { estimates, stats })
+    Ok((s, micros))
 }
 
 /// Writes estimates as CSV `i,x,y` atomically.

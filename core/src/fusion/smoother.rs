@@ -272,6 +272,28 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
         self.unaries.iter().map(|u| (u.node, &u.factor, u.weight))
     }
 
+    /// Solves the same graph in batch ([`super::batch::solve`]) from the initial values the
+    /// states were created with: the reference for this smoother.
+    ///
+    /// # Errors
+    /// As [`super::batch::solve`].
+    pub fn batch_solve(
+        &self,
+        config: &super::batch::BatchConfig,
+    ) -> Result<super::batch::BatchSolution<D>> {
+        let unaries: Vec<(usize, U)> = self
+            .unaries
+            .iter()
+            .map(|u| (u.node, u.factor.clone()))
+            .collect();
+        super::batch::solve(
+            &self.initial_values(),
+            &self.between_factors(),
+            &unaries,
+            config,
+        )
+    }
+
     /// Eliminates state `k` given its incoming message, leaving its conditional and the
     /// message into `k + 1`.
     fn eliminate(&mut self, k: usize) -> Result<()> {

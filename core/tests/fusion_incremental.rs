@@ -1,0 +1,174 @@
+//! Evidence 2: incremental = batch. After the last update, the incremental smoother's estimate
+//! equals a batch IRLS/Levenberg-Marquardt solve of the whole graph to convergence, started
+//! from the same initial values (the values the states were created with: the prediction from
+//! the previous estimate, as GTSAM users pass to ISAM2), within 1 mm, on synthetic streams with
+//! and without outliers, for both models. Tukey is non-convex: the shared initialisation is what
+//! makes "the same optimum" well defined.
+
+use std::path::Path;
+
+use nalgebra::SVector;
+use reloc_pdr_core::fusion::batch::BatchConfig;
+use reloc_pdr_core::fusion::factors::{HeadingStep, HeadingUnary, PositionFix, YawFix};
+use reloc_pdr_core::fusion::methods::HeadingSmoother;
+use reloc_pdr_core::fusion::replay::replay_into;
+use reloc_pdr_core::fusion::robust::Kernel;
+use reloc_pdr_core::fusion::smoother::SmootherConfig;
+use reloc_pdr_core::fusion::synthetic::{generate, SyntheticConfig};
+use reloc_pdr_core::fusion::{run, FusionConfig, Method};
+
+const MM: f64 = 1e-3;
+
+fn max_gap<const D: usize>(a: &[SVector<f64, D>], b: &[SVector<f64, D>]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x.fixed_rows::<2>(0) - y.fixed_rows::<2>(0)).norm())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn paper_model_incremental_equals_batch_within_a_millimetre() {
+    for (outliers, seed) in [(0.0, 21), (0.3, 22), (0.5, 23)] {
+        let stream = generate(&SyntheticConfig {
+            outlier_fraction: outliers,
+            seed,
+            ..SyntheticConfig::default()
+        })
+        .unwrap();
+        let config = FusionConfig::default();
+        let out = run(
+            stream.steps.clone(),
+            &stream.fixes,
+            &config,
+            &[Method::Paper],
+            true,
+        )
+        .unwrap();
+        let rows = out.factor_log.unwrap();
+        let (mut s, _) = replay_into(&rows, config.smoother, Path::new("<log>")).unwrap();
+        let incremental = s.estimates();
+        let batch = s.batch_solve(&BatchConfig::default()).unwrap();
+        let gap = max_gap(&incremental, &batch.states);
+        println!(
+            "paper, {:.0}% outliers: incremental vs batch max gap {:.3e} m ({} batch iterations)",
+            outliers * 100.0,
+            gap,
+            batch.iterations
+        );
+        assert!(gap < MM, "gap {gap} m");
+        // The engine's own (converged) output is the same optimum.
+        let engine: Vec<SVector<f64, 2>> = out.methods[0]
+            .smoothed
+            .iter()
+            .map(|p| SVector::<f64, 2>::new(p.x, p.y))
+            .collect();
+        assert!(max_gap(&engine, &batch.states) < MM);
+        // Converging the incremental state closes the gap to the batch tolerance.
+        s.converge(1e-10, 100).unwrap();
+        let tight = max_gap(&s.estimates(), &batch.states);
+        assert!(tight < 1e-6, "converged gap {tight}");
+    }
+}
+
+/// Feeds the heading model by hand: prior (position and yaw) from the first fix, then a
+/// heading step per PDR step and position + yaw Tukey factors at each fix, one update per step.
+fn heading_smoother(outliers: f64, seed: u64) -> HeadingSmoother {
+    let stream = generate(&SyntheticConfig {
+        outlier_fraction: outliers,
+        seed,
+        ..SyntheticConfig::default()
+    })
+    .unwrap();
+    let cfg = FusionConfig::default();
+    let kernel = Kernel::tukey(cfg.kernel_c);
+    let first = stream.fixes[0];
+    let yaw0 = first.camera_yaw.unwrap();
+    let theta = yaw0 - stream.steps[0].heading;
+    let mut s = HeadingSmoother::new(SmootherConfig::default()).unwrap();
+    s.push_first(SVector::<f64, 3>::new(first.x, first.y, 0.0))
+        .unwrap();
+    let sigma = cfg.fix_sigma(first.inliers);
+    s.add_unary(
+        0,
+        HeadingUnary::Position(PositionFix {
+            z: [first.x, first.y],
+            sigma: [sigma, sigma],
+            kernel: Kernel::NONE,
+        }),
+    )
+    .unwrap();
+    s.add_unary(
+        0,
+        HeadingUnary::Yaw(YawFix {
+            heading: yaw0,
+            yaw: yaw0,
+            sigma: cfg.yaw_sigma(first.inliers),
+            kernel: Kernel::NONE,
+        }),
+    )
+    .unwrap();
+    s.update().unwrap();
+    let fix_every = SyntheticConfig::default().fix_every;
+    for (j, step) in stream.steps.iter().enumerate().skip(1) {
+        let heading = step.heading + theta;
+        s.push(HeadingStep {
+            length: step.step_length,
+            heading,
+            sigma_along: cfg.heading_sigma_along_m,
+            sigma_cross: cfg.heading_sigma_cross_m,
+            sigma_offset: cfg.offset_sigma_rad,
+        })
+        .unwrap();
+        if j % fix_every == 0 {
+            let f = stream.fixes[j / fix_every];
+            let sigma = cfg.fix_sigma(f.inliers);
+            s.add_unary(
+                j,
+                HeadingUnary::Position(PositionFix {
+                    z: [f.x, f.y],
+                    sigma: [sigma, sigma],
+                    kernel,
+                }),
+            )
+            .unwrap();
+            s.add_unary(
+                j,
+                HeadingUnary::Yaw(YawFix {
+                    heading,
+                    yaw: f.camera_yaw.unwrap(),
+                    sigma: cfg.yaw_sigma(f.inliers),
+                    kernel,
+                }),
+            )
+            .unwrap();
+        }
+        s.update().unwrap();
+    }
+    s
+}
+
+#[test]
+fn heading_model_incremental_equals_batch_within_a_millimetre() {
+    for (outliers, seed) in [(0.0, 31), (0.3, 32)] {
+        let mut s = heading_smoother(outliers, seed);
+        let incremental = s.estimates();
+        let batch = s.batch_solve(&BatchConfig::default()).unwrap();
+        let gap = max_gap(&incremental, &batch.states);
+        let offset_gap = incremental
+            .iter()
+            .zip(&batch.states)
+            .map(|(a, b)| (a[2] - b[2]).abs())
+            .fold(0.0, f64::max);
+        println!(
+            "heading, {:.0}% outliers: max gap {:.3e} m, offset {:.3e} rad ({} batch iterations)",
+            outliers * 100.0,
+            gap,
+            offset_gap,
+            batch.iterations
+        );
+        assert!(gap < MM, "gap {gap} m");
+        s.converge(1e-10, 100).unwrap();
+        assert!(max_gap(&s.estimates(), &batch.states) < 1e-6);
+    }
+}
