@@ -125,3 +125,34 @@ fn oxford_file_loads_and_errors_name_line() {
         .to_string();
     assert!(e.contains("walk.csv:301") && e.contains("`accy`"), "{e}");
 }
+
+#[test]
+fn truncated_and_corrupted_inputs_never_panic() {
+    let samples = [
+        "# c\nt,ax,ay,az,gx,gy,gz\n0,0.1,0.2,9.8,0,0,0\n0.01,0.1,0.2,9.8,0,0,0.5\n0.02,1,2,3,4,5,6\n",
+        "% c\nACCE;0.1;5.1;0.1;0.2;9.8;3\nGYRO;0.11;5.11;0;0;1;3\nACCE;0.2;5.2;0;0;9;\n\
+         GYRO;0.21;5.21;0;0;1\nWIFI;0.3;x\"y;aa:bb;-50\n",
+        "1000000000,1,2,3,0,0,0\n1010000000,4,5,6,0,1,0\n1020000000,4,5,6,0,1,0\n",
+        "376184715063,3,-0.35,5.67,8.48\n376194710427,3,-0.42,5.80,8.30\n376204700844,3,1,2,3\n",
+    ];
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("input");
+    let mut outcomes = [0usize; 2];
+    for text in samples {
+        let bytes = text.as_bytes();
+        for cut in 0..=bytes.len() {
+            for corrupt in [None, Some(b'\xff'), Some(b',')] {
+                let mut body = bytes[..cut].to_vec();
+                if let (Some(c), Some(last)) = (corrupt, body.last_mut()) {
+                    *last = c;
+                }
+                std::fs::write(&p, &body).unwrap();
+                for format in [None].into_iter().chain(ImuFormat::ALL.map(Some)) {
+                    outcomes[load(&p, format, DEFAULT_RATE_HZ).is_ok() as usize] += 1;
+                }
+            }
+        }
+    }
+    // Both outcomes occur: complete files load, truncated ones fail cleanly.
+    assert!(outcomes[0] > 0 && outcomes[1] > 0, "{outcomes:?}");
+}

@@ -56,61 +56,50 @@ const OPTIMISATION: Layout = Layout {
 pub(super) fn read(path: &Path) -> Result<RawImu> {
     let bytes = read_text(path)?;
     let text = as_text(&bytes);
+    let mut fields = [""; MAX_COLUMNS];
+    let mut lines = data_lines(&text, COMMENT).peekable();
+    let Some(&(number, first_line)) = lines.peek() else {
+        return Err(Error::invalid(path, "empty file: no samples"));
+    };
+    let count = split_fields(first_line, ',', &mut fields);
+    let layout = [&WALK, &OPTIMISATION]
+        .into_iter()
+        .find(|l| l.columns.len() == count)
+        .ok_or_else(|| {
+            let expected = format!(
+                "{} columns ({}) or {} ({})",
+                WALK.columns.len(),
+                WALK.columns.join(","),
+                OPTIMISATION.columns.len(),
+                OPTIMISATION.columns.join(",")
+            );
+            column_count_error(path, number, &expected, count)
+        })?;
+    let time_field = layout.columns[0];
+    let first_ns = parse_ns(fields[0], path, number, time_field)?;
     let mut stream = StreamBuilder::new(
         path,
-        WALK.columns[0],
+        time_field,
         TimePolicy::DropDuplicates,
         bytes.len() / BYTES_PER_ROW,
     );
-    let mut layout: Option<&Layout> = None;
-    let mut first_ns = 0i64;
-    let mut fields = [""; MAX_COLUMNS];
     let mut values = [0.0; MAX_COLUMNS];
-    for (number, line) in data_lines(&text, COMMENT) {
+    for (number, line) in lines {
         let count = split_fields(line, ',', &mut fields);
-        let l = match layout {
-            Some(l) => l,
-            None => {
-                let l = [&WALK, &OPTIMISATION]
-                    .into_iter()
-                    .find(|l| l.columns.len() == count)
-                    .ok_or_else(|| {
-                        let expected = format!(
-                            "{} columns ({}) or {} ({})",
-                            WALK.columns.len(),
-                            WALK.columns.join(","),
-                            OPTIMISATION.columns.len(),
-                            OPTIMISATION.columns.join(",")
-                        );
-                        column_count_error(path, number, &expected, count)
-                    })?;
-                stream = StreamBuilder::new(
-                    path,
-                    l.columns[0],
-                    TimePolicy::DropDuplicates,
-                    bytes.len() / BYTES_PER_ROW,
-                );
-                first_ns = parse_ns(fields[0], path, number, l.columns[0])?;
-                *layout.insert(l)
-            }
-        };
-        if count != l.columns.len() {
+        if count != layout.columns.len() {
             let expected = format!(
                 "{} columns ({}) like the first row",
-                l.columns.len(),
-                l.columns.join(",")
+                layout.columns.len(),
+                layout.columns.join(",")
             );
             return Err(column_count_error(path, number, &expected, count));
         }
-        let ns = parse_ns(fields[0], path, number, l.columns[0])?;
-        for (i, (text, name)) in fields.iter().zip(l.columns).enumerate().skip(1) {
+        let ns = parse_ns(fields[0], path, number, time_field)?;
+        for (i, (text, name)) in fields.iter().zip(layout.columns).enumerate().skip(1) {
             values[i] = parse_f64(text, path, number, name)?;
         }
         let t = (i128::from(ns) - i128::from(first_ns)) as f64 * SECONDS_PER_NS;
-        stream.push(number, t, l.acc.map(|i| values[i]))?;
-    }
-    if layout.is_none() {
-        return Err(Error::invalid(path, "empty file: no samples"));
+        stream.push(number, t, layout.acc.map(|i| values[i]))?;
     }
     Ok(RawImu {
         source: path.to_path_buf(),

@@ -28,6 +28,9 @@ pub const DEFAULT_RATE_HZ: f64 = 100.0;
 pub const DEFAULT_GAP_MEDIAN_PERIODS: f64 = 5.0;
 /// Default gap rule, in output periods.
 pub const DEFAULT_GAP_OUTPUT_PERIODS: f64 = 3.0;
+/// Largest number of output samples per raw sample: more means the times are not in seconds
+/// (e.g. nanoseconds in a canonical CSV), and the grid would not fit in memory.
+const MAX_GRID_PER_RAW_SAMPLE: usize = 1_000;
 /// Tolerance, in output periods, for the last grid time to reach the end of the span despite
 /// rounding.
 const GRID_END_TOLERANCE: f64 = 1e-6;
@@ -100,13 +103,30 @@ pub fn resample(raw: &RawImu, config: &ResampleConfig) -> Result<ImuRecording> {
     let rate = config.rate_hz;
     let periods = (t_end - t0) * rate;
     if periods.is_nan() || periods < 1.0 {
+        let span = |s: &[RawSample]| format!("{:.3}..{:.3} s", first(s), last(s));
+        let message = match gyro {
+            Some(g) => format!(
+                "the accelerometer ({}) and gyroscope ({}) streams overlap for less than one \
+                 output period at {rate} Hz",
+                span(acc),
+                span(g)
+            ),
+            None => format!(
+                "the accelerometer stream ({}) is shorter than one output period at {rate} Hz",
+                span(acc)
+            ),
+        };
+        return Err(Error::invalid(source, message));
+    }
+    let raw_len = acc.len().max(gyro.map_or(0, <[RawSample]>::len));
+    if periods > (MAX_GRID_PER_RAW_SAMPLE * raw_len) as f64 {
         return Err(Error::invalid(
             source,
             format!(
-                "the accelerometer ({:.3}..{:.3} s) and gyroscope streams overlap for less \
-                 than one output period at {rate} Hz",
-                first(acc),
-                last(acc)
+                "{raw_len} raw samples span {:.6e} s: {periods:.3e} output samples at {rate} Hz \
+                 would be more than {MAX_GRID_PER_RAW_SAMPLE} per raw sample (are the times in \
+                 seconds?)",
+                t_end - t0
             ),
         ));
     }
@@ -119,7 +139,10 @@ pub fn resample(raw: &RawImu, config: &ResampleConfig) -> Result<ImuRecording> {
     let gaps = merge_gaps(gaps);
     report_gaps(source, &gaps);
 
-    let mut samples = Vec::with_capacity(n);
+    let mut samples = Vec::new();
+    samples
+        .try_reserve_exact(n)
+        .map_err(|e| Error::invalid(source, format!("cannot allocate {n} output samples: {e}")))?;
     let mut acc_at = Cursor::new(acc);
     let mut gyro_at = gyro.map(Cursor::new);
     for k in 0..n {
@@ -358,6 +381,8 @@ mod tests {
         assert!(bad(raw(stream(&[0.0, 1.0], |_| f64::NAN), None), &cfg).contains("finite"));
         let disjoint = Some(stream(&[2.0, 3.0], |t| t));
         assert!(bad(raw(ok.clone(), disjoint), &cfg).contains("overlap"));
+        let nanoseconds = stream(&[0.0, 1e12], |t| t);
+        assert!(bad(raw(nanoseconds, None), &cfg).contains("are the times in seconds"));
         let zero = ResampleConfig {
             rate_hz: 0.0,
             ..cfg

@@ -11,7 +11,7 @@ use std::path::Path;
 use crate::io::parse_f64;
 use crate::{Error, Result};
 
-/// Reads a whole file as text (invalid UTF-8 is replaced, then fails number parsing).
+/// Reads a whole file (see [`as_text`] for the decoding).
 pub(super) fn read_text(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| Error::io(path, e))
 }
