@@ -12,5 +12,6 @@ pub mod metrics;
 pub mod plot;
 pub mod reference;
 pub mod report;
+pub mod step_reference;
 pub mod sync;
 pub mod synthetic;

@@ -53,6 +53,21 @@ impl Butterworth4 {
         }
     }
 
+    /// Group delay of the filter at DC, in samples: for each section
+    /// `H(z) = B(z⁻¹) / A(z⁻¹)`, `τ(0) = Σ n·b_n / Σ b_n − Σ n·a_n / Σ a_n` (with `a_0 = 1`).
+    /// Low-frequency content such as the gait fundamental is delayed by about this much
+    /// (0.139 s for 3 Hz: the analogue value is 2.613 / (2π f_c)).
+    pub fn dc_group_delay_samples(&self) -> f64 {
+        self.coefficients
+            .iter()
+            .map(|c| {
+                let numerator = (c.b1 + 2.0 * c.b2) / (c.b0 + c.b1 + c.b2);
+                let denominator = (c.a1 + 2.0 * c.a2) / (1.0 + c.a1 + c.a2);
+                numerator - denominator
+            })
+            .sum()
+    }
+
     /// Filters one sample.
     #[inline]
     pub fn process(&mut self, x: f64) -> f64 {
@@ -112,6 +127,34 @@ mod tests {
     fn passband_is_flat_below_cutoff() {
         let g = measured_gain_db(1.0);
         assert!(g.abs() < 0.05, "{g} dB at 1 Hz");
+    }
+
+    #[test]
+    fn dc_group_delay_matches_the_analogue_prototype_and_a_measured_delay() {
+        let lp = Butterworth4::new(CUTOFF, RATE).unwrap();
+        let tau = lp.dc_group_delay_samples() / RATE;
+        // Analogue 4th-order Butterworth: τ(0) = (1/ω_c) Σ_k 1 / sin((2k − 1)π / 8), k = 1..4,
+        // halved over conjugate pairs: 2.6131 / ω_c.
+        let analogue = 2.613_125_929_752_753 / (2.0 * std::f64::consts::PI * CUTOFF);
+        assert!(
+            (tau - analogue).abs() < 0.02 * analogue,
+            "{tau} vs {analogue}"
+        );
+        // A slow Gaussian bump comes out delayed by about τ.
+        let mut lp = Butterworth4::new(CUTOFF, RATE).unwrap();
+        let (mut best_t, mut best) = (0.0, f64::MIN);
+        for i in 0..1000 {
+            let t = i as f64 / RATE;
+            let y = lp.process((-((t - 5.0) / 0.5).powi(2)).exp());
+            if y > best {
+                (best_t, best) = (t, y);
+            }
+        }
+        assert!(
+            (best_t - 5.0 - tau).abs() < 0.015,
+            "peak delayed by {}",
+            best_t - 5.0
+        );
     }
 
     #[test]

@@ -9,12 +9,15 @@
 //! 2. **Step detection** ([`step_detector`]): the magnitude |a| goes through a causal
 //!    4th-order Butterworth low-pass ([`filter`]); a peak is a step under eq. 1
 //!    (`δmin < |a_m − g| < δmax`, `ΔT > δt`) and the sliding-window maximum check. A step is
-//!    confirmed half a window after its peak; its time is the time of the peak.
+//!    confirmed half a window after its peak. Its time is the time of the filtered peak minus
+//!    the filter's DC group delay ([`filter::Butterworth4::dc_group_delay_samples`], 0.139 s
+//!    at 3 Hz), i.e. the time of the peak in the unfiltered signal.
 //! 3. **Step length** ([`step_length`]): Weinberg, eq. 2, `S_k = K (a_z,max − a_z,min)^(1/4)`
 //!    over the samples since the previous step, `a_z` = specific force projected on world z,
 //!    low-passed by the same filter as |a|.
-//! 4. **Heading** = yaw of the attitude at the peak ([`attitude::heading_of`]; gyro only, no
-//!    magnetometer); without a gyroscope it stays 0.
+//! 4. **Heading** = yaw of the attitude at the step time ([`attitude::heading_of`]; gyro only,
+//!    no magnetometer): the attitude is delayed by the filter's group delay (rounded to whole
+//!    samples) so that it lines up with the filtered peak. Without a gyroscope it stays 0.
 //! 5. **Position** eq. 3 from (0, 0).
 //!
 //! [`Pdr::push`] consumes one sample and returns a step as soon as one is confirmed. Until the
@@ -84,8 +87,12 @@ struct Payload {
 #[derive(Debug, Clone)]
 struct Running {
     k: f64,
+    /// Group delay of the low-pass, subtracted from filtered peak times, seconds.
+    event_delay_s: f64,
     has_gyro: bool,
     attitude: Attitude,
+    /// The attitudes of the last samples, read back by the filter's group delay.
+    attitude_delay: DelayLine<UnitQuaternion<f64>>,
     magnitude_filter: Butterworth4,
     vertical_filter: Butterworth4,
     detector: StepDetector<Payload>,
@@ -190,10 +197,14 @@ impl Pdr {
             f.settle_at(gravity);
             f
         };
+        let delay_samples = self.low_pass.dc_group_delay_samples();
+        let world_from_body0 = initial_attitude(&gravity_body0);
         let mut run = Running {
             k: self.config.step_length.k,
+            event_delay_s: delay_samples / self.rate_hz,
             has_gyro: self.has_gyro,
-            attitude: Attitude::new(initial_attitude(&gravity_body0), first.t, first.gyro),
+            attitude: Attitude::new(world_from_body0, first.t, first.gyro),
+            attitude_delay: DelayLine::new(delay_samples.round() as usize, world_from_body0),
             magnitude_filter: filter(),
             vertical_filter: filter(),
             detector: StepDetector::new(PeakRule {
@@ -249,7 +260,7 @@ impl Running {
             magnitude: self.magnitude_filter.process(magnitude),
             payload: Payload {
                 vertical,
-                world_from_body,
+                world_from_body: self.attitude_delay.push(world_from_body),
             },
         };
         let (d, is_step) = self.detector.push(delayed)?;
@@ -273,7 +284,7 @@ impl Running {
         };
         (self.x, self.y) = advance(self.x, self.y, step_length, heading);
         let step = Step {
-            t: d.t,
+            t: d.t - self.event_delay_s,
             step: self.steps,
             x: self.x,
             y: self.y,
@@ -284,6 +295,37 @@ impl Running {
         self.vertical_max = f64::NEG_INFINITY;
         self.vertical_min = f64::INFINITY;
         Some(step)
+    }
+}
+
+/// A fixed delay of `n` samples: each push returns the value pushed `n` pushes earlier (the
+/// initial value until then).
+#[derive(Debug, Clone)]
+struct DelayLine<T> {
+    ring: Vec<T>,
+    next: usize,
+}
+
+impl<T: Copy> DelayLine<T> {
+    fn new(n: usize, initial: T) -> Self {
+        Self {
+            ring: vec![initial; n],
+            next: 0,
+        }
+    }
+
+    #[inline]
+    fn push(&mut self, value: T) -> T {
+        let Some(slot) = self.ring.get_mut(self.next) else {
+            return value;
+        };
+        let out = std::mem::replace(slot, value);
+        self.next = if self.next + 1 == self.ring.len() {
+            0
+        } else {
+            self.next + 1
+        };
+        out
     }
 }
 

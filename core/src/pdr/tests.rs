@@ -83,10 +83,13 @@ fn heading_follows_the_turn_and_positions_follow_eq3() {
     assert_eq!(steps.len(), expected_steps(20.0));
     let (mut x, mut y) = (0.0, 0.0);
     for s in &steps {
+        // The attitude is read back by the filter delay rounded to whole samples: within half
+        // a sample of the step time.
         let expected = yaw_rate * s.t;
         let d = s.heading - expected;
+        let within = yaw_rate * 0.5 / RATE + 1e-9;
         assert!(
-            d.sin().hypot(1.0 - d.cos()) < 1e-6,
+            d.sin().hypot(1.0 - d.cos()) < within,
             "{} vs {expected}",
             s.heading
         );
@@ -104,16 +107,17 @@ fn streaming_matches_batch_and_emits_steps_as_they_are_confirmed() {
     let mut pdr = Pdr::new(config, RATE, true).unwrap();
     let mut streamed = Vec::new();
     let half_window = config.step_detection.peak_window_s / 2.0;
+    let delay = filter::Butterworth4::new(config.step_detection.cutoff_hz, RATE)
+        .unwrap()
+        .dc_group_delay_samples()
+        / RATE;
     for s in &rec.samples {
         if let Some(step) = pdr.push(s) {
-            // After the alignment backlog, a step comes half a window after its peak.
+            // After the alignment backlog, a step comes half a window after its filtered peak,
+            // which is the filter delay after the step time.
             if s.t > config.attitude.alignment_s + 1.0 {
-                assert!(
-                    (s.t - step.t - half_window).abs() < 1.5 / RATE,
-                    "{} {}",
-                    s.t,
-                    step.t
-                );
+                let lag = s.t - step.t;
+                assert!((lag - half_window - delay).abs() < 1.5 / RATE, "{lag}");
             }
             streamed.push(step);
         }

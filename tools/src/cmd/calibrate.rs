@@ -1,10 +1,140 @@
 //! `reloc-pdr calibrate`: Fit the Weinberg step-length coefficient K on a walk of known length.
+//!
+//! The known path is the polyline through the reference points in time order: for a humolire
+//! folder the start position, then marker 0, 1, ..., N−1; for a marker CSV `t,x,y[,id]` the
+//! consecutive markers. Each leg is a segment of known length walked between the two pass
+//! times. PDR runs with the base config (`--config` or the defaults) and
+//! `reloc_pdr_core::pdr::calibrate_k` fits K = known distance / Σ (a_z,max − a_z,min)^(1/4)
+//! over the steps in the walked span. The full effective config with that K is written to
+//! `--out-config`; `run --config` uses it.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use reloc_pdr_core::imu::ImuFormat;
+use reloc_pdr_core::io::write_atomic;
+use reloc_pdr_core::pdr::{calibrate_k, KCalibration, PathSegment, PdrConfig};
+use reloc_pdr_core::Error;
+use reloc_pdr_eval::reference::{load_reference, Reference, ReferenceFormat};
+
+use super::run::{
+    check_input_exists, check_outputs, load_config, load_recording, run_pdr_with_progress,
+    DEFAULT_RATE_HZ,
+};
 
 /// Arguments of `reloc-pdr calibrate`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// IMU recording of the calibration walk (any format `run` reads).
+    #[arg(long, value_name = "WALK")]
+    pub imu: PathBuf,
+    /// Format of --imu (csv|humolire|getsensordata|oxford); detected if absent.
+    #[arg(long, value_name = "F")]
+    pub imu_format: Option<ImuFormat>,
+    /// Rate the IMU is resampled to, Hz.
+    #[arg(long, value_name = "HZ", default_value_t = DEFAULT_RATE_HZ)]
+    pub rate: f64,
+    /// Known path: a humolire folder (`keypoints.json` + `references.txt`) or a marker CSV
+    /// `t,x,y[,id]`.
+    #[arg(long, value_name = "MARKERS")]
+    pub reference: PathBuf,
+    /// Base PDR config (every parameter but K is kept); defaults if absent.
+    #[arg(long, value_name = "CFG.toml")]
+    pub config: Option<PathBuf>,
+    /// Where to write the full effective config with the fitted K.
+    #[arg(long, value_name = "CFG.toml")]
+    pub out_config: PathBuf,
+}
 
 /// Runs the subcommand.
-pub fn execute(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`calibrate` is being built")
+pub fn execute(args: Args) -> Result<()> {
+    let base = load_config(args.config.as_deref())?;
+    check_input_exists(&args.imu, "--imu")?;
+    check_input_exists(&args.reference, "--reference")?;
+    let mut inputs = vec![
+        ("--imu", args.imu.as_path()),
+        ("--reference", args.reference.as_path()),
+    ];
+    inputs.extend(args.config.as_deref().map(|c| ("--config", c)));
+    check_outputs(&inputs, &[("--out-config", args.out_config.as_path())])?;
+    base.validate_for_rate(args.rate)
+        .context("--rate does not suit the PDR config")?;
+    let reference = load_reference(&args.reference, None)
+        .with_context(|| format!("cannot read the reference {}", args.reference.display()))?;
+    let segments = known_path(&reference)?;
+
+    let recording = load_recording(&args.imu, args.imu_format, args.rate)?;
+    let steps = run_pdr_with_progress(&base, &recording)?;
+    let fit = calibrate_k(&steps, base.step_length.k, &segments)
+        .with_context(|| format!("cannot fit K on {}", args.imu.display()))?;
+    let mut config = base;
+    config.step_length.k = fit.k;
+    config
+        .validate()
+        .context("the fitted K is not a valid step-length coefficient")?;
+    write_config(&args, &config, &fit)?;
+    println!(
+        "K = {:.4} m/(m/s²)^(1/4): {} steps over {:.2} m known distance ({} segments), \
+         segment residual RMS {:.3} m; wrote {}",
+        fit.k,
+        fit.steps,
+        fit.distance,
+        fit.segments,
+        fit.residual_rms,
+        args.out_config.display()
+    );
+    Ok(())
+}
+
+/// The legs between consecutive reference points.
+fn known_path(reference: &Reference) -> Result<Vec<PathSegment>> {
+    if !matches!(
+        reference.format,
+        ReferenceFormat::Markers | ReferenceFormat::Humolire
+    ) {
+        bail!(
+            "{}: calibration needs a marker CSV or a humolire folder, got a {} reference",
+            reference.source.display(),
+            reference.format.name()
+        );
+    }
+    let segments: Vec<PathSegment> = reference
+        .points
+        .windows(2)
+        .map(|w| PathSegment {
+            t_start: w[0].t,
+            t_end: w[1].t,
+            length: (w[1].x - w[0].x).hypot(w[1].y - w[0].y),
+        })
+        .collect();
+    if segments.iter().map(|s| s.length).sum::<f64>() <= 0.0 {
+        bail!(
+            "{}: the known path has zero length",
+            reference.source.display()
+        );
+    }
+    Ok(segments)
+}
+
+/// Writes the effective config, with a comment saying where K comes from.
+fn write_config(args: &Args, config: &PdrConfig, fit: &KCalibration) -> Result<()> {
+    let toml = config.to_toml()?;
+    let path = &args.out_config;
+    write_atomic(path, |w| {
+        writeln!(
+            w,
+            "# PDR config written by `reloc-pdr calibrate --imu {} --reference {}`:\n\
+             # K fitted on {} steps over {:.2} m ({} segments, residual RMS {:.3} m).",
+            args.imu.display(),
+            args.reference.display(),
+            fit.steps,
+            fit.distance,
+            fit.segments,
+            fit.residual_rms
+        )
+        .and_then(|()| w.write_all(toml.as_bytes()))
+        .map_err(|e| Error::io(path, e))
+    })
+    .with_context(|| format!("cannot write {}", path.display()))
 }
