@@ -177,6 +177,7 @@ fn matching_time_indices(base: &[f64], other: &[f64], max_diff: f64) -> Vec<(usi
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
 

@@ -144,6 +144,7 @@ pub fn load_estimate(path: &Path, label: Option<String>) -> Result<Estimate> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
 

@@ -289,6 +289,7 @@ fn evaluate_one(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use nalgebra::Vector3;
 

@@ -90,6 +90,7 @@ pub fn empirical_cdf(errors: &[f64]) -> Vec<(f64, f64)> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
 

@@ -226,13 +226,16 @@ fn marker_labels(points: &[crate::reference::RefPoint]) -> Vec<((f64, f64), Stri
         .collect()
 }
 
+/// Data ranges narrower than this are widened to one unit so that the axis is drawable.
+const MIN_AXIS_RANGE: f64 = 1e-9;
+
 fn bounds(v: &[f64]) -> (f64, f64) {
     let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     if !lo.is_finite() || !hi.is_finite() {
         return (0.0, 1.0);
     }
-    if hi - lo < f64::EPSILON {
+    if hi - lo < MIN_AXIS_RANGE {
         (lo - 0.5, hi + 0.5)
     } else {
         (lo, hi)

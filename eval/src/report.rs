@@ -290,6 +290,7 @@ pub fn write_reports(ev: &Evaluation, out_dir: &Path) -> Result<Vec<PathBuf>> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
     use crate::align::Similarity;

@@ -170,6 +170,7 @@ pub fn spike_offset_from_files(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
 

@@ -132,6 +132,7 @@ pub fn read_posi(path: &Path) -> Result<Reference> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
 

@@ -65,6 +65,7 @@ pub fn read_marker_csv(path: &Path) -> Result<Reference> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
 

@@ -235,6 +235,7 @@ pub fn read_tum_reference(path: &Path) -> Result<Reference> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
 
