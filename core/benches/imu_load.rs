@@ -5,8 +5,10 @@ use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use reloc_pdr_core::imu::{
-    load, resample, write_imu_csv, ImuFormat, ImuSample, RawImu, RawSample, ResampleConfig,
+    load, read_raw, resample, write_imu_csv, ImuFormat, ImuSample, RawImu, RawSample,
+    ResampleConfig,
 };
+use reloc_pdr_core::shared_data::shared_path;
 
 /// Raw samples per stream: about 40 min at 418 Hz.
 const RAW_SAMPLES: usize = 1_000_000;
@@ -91,5 +93,36 @@ fn bench_load(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_resample, bench_load);
+/// Loading the shared real recordings (only with `RELOC_PDR_SHARED` set), in raw rows per
+/// second.
+fn bench_real(c: &mut Criterion) {
+    let walks = [
+        (
+            "humolire_straight",
+            "data/humolire/user1/straight",
+            ImuFormat::Humolire,
+        ),
+        (
+            "oxford_hand",
+            "data/oxford-step-counter/user1_hand_1506421989895.csv",
+            ImuFormat::Oxford,
+        ),
+    ];
+    let mut group = c.benchmark_group("imu_load_real");
+    group.sample_size(20);
+    for (name, relative, format) in walks {
+        let Some(path) = shared_path(relative) else {
+            return;
+        };
+        let raw = read_raw(&path, format).expect("shared recording");
+        let rows = raw.acc.len() + raw.gyro.as_ref().map_or(0, Vec::len);
+        group.throughput(Throughput::Elements(rows as u64));
+        group.bench_function(name, |b| {
+            b.iter(|| load(&path, None, 100.0).map(|r| r.samples.len()))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_resample, bench_load, bench_real);
 criterion_main!(benches);

@@ -7,6 +7,7 @@ use std::str::FromStr;
 
 use super::read_csv::CSV_HEADER;
 use super::read_humolire::{ACC_FILE, GYRO_FILE};
+use super::text::as_text;
 use crate::{Error, Result};
 
 /// How many bytes of a file [`detect_format`] looks at.
@@ -114,7 +115,7 @@ pub fn detect_format(path: &Path) -> Result<ImuFormat> {
         .take(DETECT_PREFIX_BYTES)
         .read_to_end(&mut prefix)
         .map_err(|e| Error::io(path, e))?;
-    detect_from_text(&String::from_utf8_lossy(&prefix)).map_err(|why| {
+    detect_from_text(&as_text(&prefix)).map_err(|why| {
         Error::invalid(
             path,
             format!(

@@ -11,6 +11,9 @@ use std::path::Path;
 use crate::io::parse_f64;
 use crate::{Error, Result};
 
+/// The UTF-8 byte-order mark.
+pub(super) const UTF8_BOM: &[u8] = b"\xef\xbb\xbf";
+
 /// Reads a whole file (see [`as_text`] for the decoding).
 pub(super) fn read_text(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| Error::io(path, e))
@@ -20,7 +23,9 @@ pub(super) fn read_text(path: &Path) -> Result<Vec<u8>> {
 /// `str::from_utf8`); otherwise invalid sequences are replaced by U+FFFD, so a field holding one
 /// fails number parsing with its line, while ignored lines (e.g. GetSensorData `WIFI` names)
 /// may hold any bytes.
+/// A leading UTF-8 byte-order mark (as spreadsheet programs write) is skipped.
 pub(super) fn as_text(bytes: &[u8]) -> Cow<'_, str> {
+    let bytes = bytes.strip_prefix(UTF8_BOM).unwrap_or(bytes);
     match std::str::from_utf8(bytes) {
         Ok(text) => Cow::Borrowed(text),
         Err(_) => String::from_utf8_lossy(bytes),
@@ -84,6 +89,13 @@ mod tests {
     fn line_numbers_count_comments_and_blanks() {
         let lines: Vec<_> = data_lines("# c\na,b\n\n  \n 1,2 \n", '#').collect();
         assert_eq!(lines, vec![(2, "a,b"), (5, "1,2")]);
+    }
+
+    #[test]
+    fn byte_order_mark_and_crlf_are_ignored() {
+        let text = as_text(b"\xef\xbb\xbft,ax\r\n1,2\r\n");
+        let lines: Vec<_> = data_lines(&text, '#').collect();
+        assert_eq!(lines, vec![(1, "t,ax"), (2, "1,2")]);
     }
 
     #[test]
