@@ -249,3 +249,80 @@ fn humolire_walk_with_start_alignment() {
     assert_eq!(e["n"], 8);
     assert_eq!(json["reference"]["format"], "humolire");
 }
+
+/// A canonical IMU CSV: still at 9.81 m/s² with small alternating noise, and an upward jerk
+/// (0.8 g Gaussian bump, 30 ms wide) peaking at `t_spike`.
+fn imu_csv(t0: f64, rate: f64, seconds: f64, t_spike: f64) -> String {
+    let mut s = String::from("t,ax,ay,az,gx,gy,gz\n");
+    for k in 0..(rate * seconds) as usize {
+        let t = t0 + k as f64 / rate;
+        let noise = if k % 2 == 0 { 0.05 } else { -0.05 };
+        let az = 9.81 + noise + 0.8 * 9.81 * (-((t - t_spike) / 0.03).powi(2)).exp();
+        s.push_str(&format!("{t},0,0,{az},0,0,0\n"));
+    }
+    s
+}
+
+#[test]
+fn tum_reference_synchronised_by_acceleration_spikes() {
+    // Phone clock: spike at 2.0 s. Reference (LiDAR) clock: spike at 1003.5 s. Offset 1001.5 s.
+    let f = Files::new();
+    std::fs::write(f.path("phone_imu.csv"), imu_csv(0.0, 100.0, 30.0, 2.0)).unwrap();
+    std::fs::write(
+        f.path("lidar_imu.csv"),
+        imu_csv(1000.0, 200.0, 30.0, 1003.5),
+    )
+    .unwrap();
+    // Reference: walking along +x at 1 m/s from t = 1005 (reference clock), 10 Hz, z = 0.3.
+    let mut tum = String::from("# t tx ty tz qx qy qz qw\n");
+    for k in 0..=200 {
+        let t = 1005.0 + k as f64 * 0.1;
+        tum.push_str(&format!("{t} {} 0 0.3 0 0 0 1\n", t - 1005.0));
+    }
+    std::fs::write(f.path("fastlio.tum"), tum).unwrap();
+    // Estimate in the phone clock: one step per 0.5 s along +x, 0.1 m to the side.
+    let mut est = String::from("t,step,x,y,heading,step_length\n");
+    for k in 0..36 {
+        let t = 4.0 + k as f64 * 0.5;
+        est.push_str(&format!("{t},{k},{},0.1,0,0.5\n", t + 1001.5 - 1005.0));
+    }
+    std::fs::write(f.path("pdr.csv"), est).unwrap();
+    let out = f.path("out");
+    let base: Vec<PathBuf> = [
+        "--reference",
+        "fastlio.tum",
+        "--estimate",
+        "pdr.csv",
+        "--out",
+        "out",
+    ]
+    .iter()
+    .enumerate()
+    .map(|(k, a)| {
+        if k % 2 == 1 {
+            f.path(a)
+        } else {
+            PathBuf::from(a)
+        }
+    })
+    .collect();
+    let mut args: Vec<&Path> = base.iter().map(PathBuf::as_path).collect();
+    // Without the offset, the clocks do not overlap.
+    let o = run(&args);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(out_files(&out).is_empty());
+    let (phone, lidar) = (f.path("phone_imu.csv"), f.path("lidar_imu.csv"));
+    args.extend(["--sync-accel".as_ref(), phone.as_path()]);
+    args.extend(["--sync-reference-accel".as_ref(), lidar.as_path()]);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let offset = json["time_offset_s"].as_f64().unwrap();
+    assert!((offset - 1001.5).abs() < 0.006, "{offset}");
+    // Horizontal error: the 0.1 m side offset plus at most |offset error| x 1 m/s along track.
+    let e = &json["estimates"][0];
+    let rmse = e["rmse"].as_f64().unwrap();
+    assert!((rmse - 0.1).abs() < 2e-4, "{e}");
+    assert_eq!(json["reference"]["format"], "tum");
+}
