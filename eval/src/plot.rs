@@ -35,6 +35,8 @@ const Y_LABEL_AREA_PX: u32 = 75;
 /// Height of one legend row and the legend's padding, pixels (room kept free above the data).
 const LEGEND_ROW_PX: f64 = 26.0;
 const LEGEND_PAD_PX: f64 = 30.0;
+/// Relative padding after the last detected step on the step axis.
+const STEP_AXIS_PAD: f64 = 0.02;
 /// Relative padding added around the data of the trajectory plot.
 const TRAJECTORY_PAD: f64 = 0.05;
 
@@ -256,10 +258,11 @@ fn draw_error_vs_step<DB: DrawingBackend>(
     let max_step = ev
         .results
         .iter()
-        .flat_map(|r| r.step_errors.iter().map(|s| s.step))
+        .flat_map(|r| r.aligned.iter().map(|p| p.step))
         .max()
         .unwrap_or(1)
-        .max(1) as f64;
+        .max(1) as f64
+        * (1.0 + STEP_AXIS_PAD);
     let max_err = ev
         .results
         .iter()
