@@ -14,7 +14,8 @@
 //! peak_window_s = 0.6        # s: sliding window of the local-maximum check
 //!
 //! [step_length]
-//! k = 0.4                    # Weinberg K (eq. 2), m / (m/s²)^(1/4)
+//! k = 0.4741                 # Weinberg K (eq. 2), m / (m/s²)^(1/4)
+//! vertical_cutoff_hz = 3.0   # Hz: low-pass on the vertical acceleration of eq. 2
 //! ```
 //!
 //! The defaults are tuned on the shared data (humolire user 1 walks, Oxford step counter user 1
@@ -102,17 +103,25 @@ pub struct StepLengthConfig {
     /// Weinberg coefficient K of eq. 2, m / (m/s²)^(1/4). Walker dependent: fit it with
     /// `reloc-pdr calibrate`.
     pub k: f64,
+    /// Cut-off of the causal 4th-order Butterworth low-pass on the vertical acceleration whose
+    /// range over the step enters eq. 2, Hz.
+    pub vertical_cutoff_hz: f64,
 }
 
-/// Weinberg K for humolire user 1 (186 cm), fitted with
-/// `reloc-pdr calibrate --imu ../shared/data/humolire/user1/weinberg_1f
-/// --reference ../shared/data/humolire/user1/weinberg_1f --out-config k.toml`.
-pub const DEFAULT_WEINBERG_K: f64 = 0.4;
+/// Weinberg K for humolire user 1 (186 cm, OnePlus A6010 in the hand), fitted with the other
+/// defaults by `reloc-pdr calibrate --imu ../shared/data/humolire/user1/weinberg_1f
+/// --reference ../shared/data/humolire/user1/weinberg_1f --out-config k.toml`
+/// (311 steps over the 218.94 m marker path, segment residual RMS 0.83 m).
+pub const DEFAULT_WEINBERG_K: f64 = 0.4741;
+
+/// Default cut-off of the vertical-acceleration low-pass, Hz.
+pub const DEFAULT_VERTICAL_CUTOFF_HZ: f64 = 3.0;
 
 impl Default for StepLengthConfig {
     fn default() -> Self {
         Self {
             k: DEFAULT_WEINBERG_K,
+            vertical_cutoff_hz: DEFAULT_VERTICAL_CUTOFF_HZ,
         }
     }
 }
@@ -138,6 +147,10 @@ impl PdrConfig {
         positive("step_detection.min_step_interval_s", d.min_step_interval_s)?;
         positive("step_detection.peak_window_s", d.peak_window_s)?;
         positive("step_length.k", self.step_length.k)?;
+        positive(
+            "step_length.vertical_cutoff_hz",
+            self.step_length.vertical_cutoff_hz,
+        )?;
         Ok(())
     }
 
@@ -154,6 +167,12 @@ impl PdrConfig {
             return Err(Error::Config(format!(
                 "step_detection.cutoff_hz ({} Hz) must be below half the sampling rate ({rate_hz} Hz)",
                 d.cutoff_hz
+            )));
+        }
+        if self.step_length.vertical_cutoff_hz >= rate_hz / 2.0 {
+            return Err(Error::Config(format!(
+                "step_length.vertical_cutoff_hz ({} Hz) must be below half the sampling rate ({rate_hz} Hz)",
+                self.step_length.vertical_cutoff_hz
             )));
         }
         if d.peak_window_s * rate_hz < 2.0 {

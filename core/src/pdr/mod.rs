@@ -14,7 +14,7 @@
 //!    at 3 Hz), i.e. the time of the peak in the unfiltered signal.
 //! 3. **Step length** ([`step_length`]): Weinberg, eq. 2, `S_k = K (a_z,max − a_z,min)^(1/4)`
 //!    over the samples since the previous step, `a_z` = specific force projected on world z,
-//!    low-passed by the same filter as |a|.
+//!    low-passed by a 4th-order Butterworth ([`StepLengthConfig::vertical_cutoff_hz`]).
 //! 4. **Heading** = yaw of the attitude at the step time ([`attitude::heading_of`]; gyro only,
 //!    no magnetometer): the attitude is delayed by the filter's group delay (rounded to whole
 //!    samples) so that it lines up with the filtered peak. Without a gyroscope it stays 0.
@@ -55,6 +55,8 @@ pub struct Pdr {
     stage: Stage,
     /// The low-pass as designed for this rate, copied into the running state.
     low_pass: Butterworth4,
+    /// The vertical-acceleration low-pass as designed for this rate.
+    vertical_low_pass: Butterworth4,
     ready: VecDeque<Step>,
     last_t: f64,
     skipped: usize,
@@ -112,12 +114,14 @@ impl Pdr {
     pub fn new(config: PdrConfig, rate_hz: f64, has_gyro: bool) -> Result<Self> {
         config.validate_for_rate(rate_hz)?;
         let low_pass = Butterworth4::new(config.step_detection.cutoff_hz, rate_hz)?;
+        let vertical_low_pass = Butterworth4::new(config.step_length.vertical_cutoff_hz, rate_hz)?;
         Ok(Self {
             config,
             rate_hz,
             has_gyro,
             stage: Stage::Aligning(Alignment::default()),
             low_pass,
+            vertical_low_pass,
             ready: VecDeque::new(),
             last_t: f64::NEG_INFINITY,
             skipped: 0,
@@ -192,8 +196,7 @@ impl Pdr {
         let d = &self.config.step_detection;
         let half_window = (0.5 * d.peak_window_s * self.rate_hz).round() as usize;
         let gravity = gravity_body0.norm();
-        let filter = || {
-            let mut f = self.low_pass;
+        let settled = |mut f: Butterworth4| {
             f.settle_at(gravity);
             f
         };
@@ -205,8 +208,8 @@ impl Pdr {
             has_gyro: self.has_gyro,
             attitude: Attitude::new(world_from_body0, first.t, first.gyro),
             attitude_delay: DelayLine::new(delay_samples.round() as usize, world_from_body0),
-            magnitude_filter: filter(),
-            vertical_filter: filter(),
+            magnitude_filter: settled(self.low_pass),
+            vertical_filter: settled(self.vertical_low_pass),
             detector: StepDetector::new(PeakRule {
                 gravity,
                 delta_min: d.delta_min,

@@ -56,8 +56,9 @@ fn straight_walk_counts_every_step_with_weinberg_length() {
     let rec = walk(30.0, 0.0, 0.2, true);
     let steps = run_pdr(&config, &rec).unwrap();
     assert_eq!(steps.len(), expected_steps(30.0));
-    // The low-pass passes 1.8 Hz with gain 1 / sqrt(1 + (tan(π 1.8/100) / tan(π 3/100))^8).
-    let ratio = (PI * CADENCE / RATE).tan() / (PI * 3.0 / RATE).tan();
+    // The vertical low-pass passes 1.8 Hz with gain 1 / sqrt(1 + (tan(π 1.8/100) / tan(π fc/100))^8).
+    let cutoff = config.step_length.vertical_cutoff_hz;
+    let ratio = (PI * CADENCE / RATE).tan() / (PI * cutoff / RATE).tan();
     let gain = 1.0 / (1.0 + ratio.powi(8)).sqrt();
     let expected_len = config.step_length.k * (2.0 * AMPLITUDE * gain).powf(0.25);
     for s in &steps[1..] {
