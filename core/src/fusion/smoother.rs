@@ -57,7 +57,7 @@ impl Default for SmootherConfig {
     fn default() -> Self {
         SmootherConfig {
             relinearize_threshold: 1e-3,
-            weight_threshold: 1e-3,
+            weight_threshold: 1e-4,
             wildfire_threshold: 1e-6,
             max_iterations: 4,
         }
