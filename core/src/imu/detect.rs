@@ -59,21 +59,21 @@ impl fmt::Display for ImuFormat {
     }
 }
 
+/// The error of parsing an [`ImuFormat`] name: holds the unknown name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown IMU format `{0}`: expected one of csv, humolire, getsensordata, oxford")]
+pub struct UnknownImuFormat(pub String);
+
 impl FromStr for ImuFormat {
-    type Err = Error;
+    type Err = UnknownImuFormat;
 
     /// Parses a CLI name (case-insensitive).
-    fn from_str(s: &str) -> Result<Self> {
+    fn from_str(s: &str) -> std::result::Result<Self, UnknownImuFormat> {
         let s = s.trim();
         ImuFormat::ALL
             .into_iter()
             .find(|f| f.name().eq_ignore_ascii_case(s))
-            .ok_or_else(|| {
-                Error::Config(format!(
-                    "unknown IMU format `{s}`: expected one of csv, humolire, getsensordata, \
-                     oxford"
-                ))
-            })
+            .ok_or_else(|| UnknownImuFormat(s.to_owned()))
     }
 }
 

@@ -34,7 +34,7 @@ mod read_oxford;
 mod resample;
 mod text;
 
-pub use detect::{detect_format, ImuFormat};
+pub use detect::{detect_format, ImuFormat, UnknownImuFormat};
 pub use raw::{RawImu, RawSample};
 pub use read_csv::{write_imu_csv, CSV_HEADER};
 pub use resample::{resample, ResampleConfig, DEFAULT_RATE_HZ};
