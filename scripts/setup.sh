@@ -37,6 +37,17 @@ if [ ! -f "$ORT_LIB" ]; then
   rm -rf "$tmp"
 fi
 
+# --- GTSAM (PyPI) for the ISAM2 parity test (tools/tests/cli_fusion.rs) -----------------------
+# A venv in .deps so the system Python stays untouched; a failure only skips that test.
+GTSAM_VERSION=4.3.0
+GTSAM_VENV="$DEPS/gtsam-venv"
+if ! "$GTSAM_VENV/bin/python" -c "import gtsam" 2>/dev/null; then
+  log "installing gtsam==$GTSAM_VERSION into $GTSAM_VENV"
+  if ! { python3 -m venv "$GTSAM_VENV" && "$GTSAM_VENV/bin/pip" install --quiet "gtsam==$GTSAM_VERSION"; }; then
+    log "warning: gtsam not installed; the GTSAM parity test will be skipped"
+  fi
+fi
+
 # --- Build -----------------------------------------------------------------------------------
 log "building the workspace (release)"
 cargo build --release --workspace --quiet
