@@ -172,6 +172,12 @@ fn evaluate_one(
     estimate: &Estimate,
     cfg: &EvalConfig,
 ) -> Result<EstimateResult> {
+    if estimate.points.is_empty() {
+        return Err(EvalError::NoOverlap {
+            label: estimate.label.clone(),
+            message: "the estimate has no points".into(),
+        });
+    }
     let shifted: Vec<EstimatePoint> = estimate
         .points
         .iter()

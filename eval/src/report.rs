@@ -1,6 +1,7 @@
 //! Reports of an evaluation, laid out like the paper's Tables I-III (rows = estimates, columns
 //! RMSE(m), Max Error(m), Loop Error(m), 4 decimals, the best value of each column in bold in
-//! Markdown and LaTeX): `metrics.json`, `table.md`, `table.csv`, `table.tex`.
+//! Markdown and LaTeX): `metrics.json`, `table.md`, `table.csv`, `table.tex`, and the plotted
+//! per-step errors `step_errors.csv`.
 //!
 //! `metrics.json` is `{"alignment", "reference", "estimates": [{"label", "rmse", "max", "mean",
 //! "median", "loop_error", "n", "distance", ...}], ...}` in metres; `loop_error` is `null` when
@@ -202,6 +203,33 @@ pub fn table_csv(ev: &Evaluation) -> Result<String> {
     String::from_utf8(bytes).map_err(|e| EvalError::Config(format!("csv: {e}")))
 }
 
+/// The per-step errors of every estimate as CSV `label,step,t,error` (metres, seconds): the
+/// data of the error-vs-step and CDF plots.
+///
+/// # Errors
+/// CSV serialisation errors (none in practice).
+pub fn step_errors_csv(ev: &Evaluation) -> Result<String> {
+    let csv_err = |e: csv::Error| EvalError::Config(format!("csv: {e}"));
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(["label", "step", "t", "error"])
+        .map_err(csv_err)?;
+    for r in &ev.results {
+        for s in &r.step_errors {
+            w.write_record([
+                r.label.clone(),
+                s.step.to_string(),
+                format!("{:.6}", s.t),
+                format!("{:.6}", s.error),
+            ])
+            .map_err(csv_err)?;
+        }
+    }
+    let bytes = w
+        .into_inner()
+        .map_err(|e| EvalError::Config(format!("csv: {e}")))?;
+    String::from_utf8(bytes).map_err(|e| EvalError::Config(format!("csv: {e}")))
+}
+
 /// Escapes LaTeX special characters of a label.
 pub fn tex_escape(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
@@ -266,8 +294,8 @@ fn write_text(path: &Path, text: &str) -> Result<()> {
     Ok(())
 }
 
-/// Writes `metrics.json`, `table.md`, `table.csv` and `table.tex` into `out_dir` (each file
-/// atomically) and returns their paths.
+/// Writes `metrics.json`, `table.md`, `table.csv`, `table.tex` and `step_errors.csv` into
+/// `out_dir` (each file atomically) and returns their paths.
 ///
 /// # Errors
 /// I/O errors naming the file.
@@ -279,6 +307,7 @@ pub fn write_reports(ev: &Evaluation, out_dir: &Path) -> Result<Vec<PathBuf>> {
         ("table.md", table_markdown(ev)),
         ("table.csv", table_csv(ev)?),
         ("table.tex", table_tex(ev)),
+        ("step_errors.csv", step_errors_csv(ev)?),
     ];
     let mut written = Vec::new();
     for (name, text) in files {

@@ -92,10 +92,16 @@ fn reports_and_plots_are_written() {
     let dir = tempfile::tempdir().unwrap();
     let mut files = write_reports(&ev, dir.path()).unwrap();
     files.extend(write_plots(&ev, dir.path()).unwrap());
-    assert_eq!(files.len(), 10);
+    assert_eq!(files.len(), 11);
     for f in &files {
         assert!(std::fs::metadata(f).unwrap().len() > 0, "{}", f.display());
     }
+    let steps = std::fs::read_to_string(dir.path().join("step_errors.csv")).unwrap();
+    assert!(
+        steps.starts_with("label,step,t,error\nA,0,0.000000,0.200000\n"),
+        "{steps}"
+    );
+    assert_eq!(steps.lines().count(), 1 + 2 * 121);
     let tex = std::fs::read_to_string(dir.path().join("table.tex")).unwrap();
     assert!(
         tex.contains("A & \\textbf{0.2000} & \\textbf{0.2000} & \\textbf{0.2000}"),

@@ -96,6 +96,7 @@ fn known_errors_end_to_end() {
             "error_vs_step.png",
             "error_vs_step.svg",
             "metrics.json",
+            "step_errors.csv",
             "table.csv",
             "table.md",
             "table.tex",
