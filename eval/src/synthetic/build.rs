@@ -27,7 +27,7 @@ const PERSON_SIZE: [f64; 3] = [0.3, 0.5, 1.75];
 /// Car box: length, width, height (metres).
 const CAR_SIZE: [f64; 3] = [4.2, 1.8, 1.5];
 /// Ratio of lamp intensity to the irradiance where its range ends.
-const LAMP_CUTOFF: f64 = 0.01;
+const LAMP_CUTOFF: f64 = 0.03;
 /// Least free space between a street item and the facade behind it, metres.
 const FACADE_CLEARANCE_M: f64 = 0.5;
 
@@ -62,7 +62,10 @@ impl Builder {
 
     fn quad(&mut self, mut q: Quad, random_offset: bool) {
         if random_offset {
-            q.uv_offset = [self.rng.random_range(0.0..50.0), self.rng.random_range(0.0..50.0)];
+            q.uv_offset = [
+                self.rng.random_range(0.0..50.0),
+                self.rng.random_range(0.0..50.0),
+            ];
         }
         self.prims.push(Prim::Quad(q));
     }
@@ -75,7 +78,11 @@ impl Builder {
 
     fn lamp(&mut self, position: Point3<f64>, intensity: f64) {
         let radius = (intensity / LAMP_CUTOFF).sqrt();
-        self.lamps.push(Lamp { position, intensity, radius });
+        self.lamps.push(Lamp {
+            position,
+            intensity,
+            radius,
+        });
     }
 }
 
@@ -112,7 +119,11 @@ fn offset_polyline(path: &[[f64; 2]], closed: bool, offset: f64) -> Vec<Vector2<
     };
     let mut out = Vec::with_capacity(n + 1);
     for i in 0..=n {
-        let p = if i < n { segs[i].0 } else { segs[n - 1].0 + segs[n - 1].1 * segs[n - 1].2 };
+        let p = if i < n {
+            segs[i].0
+        } else {
+            segs[n - 1].0 + segs[n - 1].1 * segs[n - 1].2
+        };
         let q = if closed {
             joint((i + n - 1) % n, i % n, p)
         } else if i == 0 {
@@ -128,7 +139,14 @@ fn offset_polyline(path: &[[f64; 2]], closed: bool, offset: f64) -> Vec<Vector2<
 }
 
 /// A vertical quad on a wall: centred at `center` (xy) with the viewer facing `into_wall`.
-fn wall_item(center: Vector2<f64>, into_wall: Vector2<f64>, width: f64, bottom: f64, height: f64, tex: u32) -> Quad {
+fn wall_item(
+    center: Vector2<f64>,
+    into_wall: Vector2<f64>,
+    width: f64,
+    bottom: f64,
+    height: f64,
+    tex: u32,
+) -> Quad {
     let right = Vector3::new(into_wall.y, -into_wall.x, 0.0);
     let origin = Point3::new(center.x, center.y, bottom) - right * (width / 2.0);
     Quad::new(origin, right * width, Vector3::z() * height, tex)
@@ -156,14 +174,20 @@ fn build_corridor(b: &mut Builder, c: &Corridor, ci: usize, world: &WorldDescrip
             } else {
                 (Point3::new(p0.x, p0.y, 0.0), edge)
             };
-            b.quad(Quad::new(origin, e, Vector3::z() * c.height_m, wall_tex), true);
+            b.quad(
+                Quad::new(origin, e, Vector3::z() * c.height_m, wall_tex),
+                true,
+            );
         }
     }
     let segs = segments(&c.path, c.closed);
     if !c.closed {
         let (first, last) = (segs[0], segs[segs.len() - 1]);
         for (p, into) in [(first.0, -first.1), (last.0 + last.1 * last.2, last.1)] {
-            b.quad(wall_item(p, into, c.width_m, 0.0, c.height_m, wall_tex), true);
+            b.quad(
+                wall_item(p, into, c.width_m, 0.0, c.height_m, wall_tex),
+                true,
+            );
         }
     }
     let margin = half + CORNER_MARGIN_M;
@@ -178,7 +202,11 @@ fn build_corridor(b: &mut Builder, c: &Corridor, ci: usize, world: &WorldDescrip
         for &start in &seq.starts_m {
             for (k, &tex) in art.iter().enumerate() {
                 let s = start + k as f64 * seq.spacing_m;
-                if let Some((si, seg)) = segs.iter().enumerate().find(|(_, g)| s >= g.3 && s < g.3 + g.2) {
+                if let Some((si, seg)) = segs
+                    .iter()
+                    .enumerate()
+                    .find(|(_, g)| s >= g.3 && s < g.3 + g.2)
+                {
                     let side = side_index(seq.side);
                     let into = into_wall(seg.1, side);
                     let centre = seg.0 + seg.1 * (s - seg.3) + into * (half - ITEM_OFFSET_M);
@@ -240,8 +268,12 @@ fn build_corridor(b: &mut Builder, c: &Corridor, ci: usize, world: &WorldDescrip
 fn build_street(b: &mut Builder, st: &Street) {
     let facades: Vec<u32> = st.facades.iter().map(|m| b.material(m)).collect();
     let bark = b.texture(texture::bark(1, [0.25, 0.18, 0.12], [0.4, 0.3, 0.2]));
-    let leaves = b.material(&MaterialSpec::Foliage { color: [0.2, 0.38, 0.15] });
-    let glass = b.material(&MaterialSpec::Paint { color: [0.08, 0.1, 0.12] });
+    let leaves = b.material(&MaterialSpec::Foliage {
+        color: [0.2, 0.38, 0.15],
+    });
+    let glass = b.material(&MaterialSpec::Paint {
+        color: [0.08, 0.1, 0.12],
+    });
     let pole = b.texture(texture::bark(2, [0.2, 0.2, 0.22], [0.3, 0.3, 0.32]));
     let head = b.texture(texture::emissive([1.0, 0.9, 0.7]));
     let segs = segments(&st.path, st.closed);
@@ -252,18 +284,33 @@ fn build_street(b: &mut Builder, st: &Street) {
             let margin = facade_m + st.building_depth_m;
             let mut s = margin;
             while s < seg.2 - margin {
-                let len = b.rng.random_range(st.building_length_m[0]..=st.building_length_m[1])
+                let len = b
+                    .rng
+                    .random_range(st.building_length_m[0]..=st.building_length_m[1])
                     .min(seg.2 - margin - s);
                 if len < st.building_length_m[0] * 0.5 {
                     break;
                 }
-                let height = b.rng.random_range(st.building_height_m[0]..=st.building_height_m[1]);
-                let c = seg.0 + seg.1 * (s + len / 2.0) + n * (facade_m + st.building_depth_m / 2.0);
+                let height = b
+                    .rng
+                    .random_range(st.building_height_m[0]..=st.building_height_m[1]);
+                let c =
+                    seg.0 + seg.1 * (s + len / 2.0) + n * (facade_m + st.building_depth_m / 2.0);
                 let tex = facades[b.rng.random_range(0..facades.len())];
-                b.boxed([c.x, c.y], [len, st.building_depth_m, height], yaw, 0.0, tex);
+                b.boxed(
+                    [c.x, c.y],
+                    [len, st.building_depth_m, height],
+                    yaw,
+                    0.0,
+                    tex,
+                );
                 s += len + b.rng.random_range(0.0..3.0);
             }
-            for (spacing, kind) in [(st.tree_spacing_m, 0), (st.parked_car_spacing_m, 1), (st.lamp_spacing_m, 2)] {
+            for (spacing, kind) in [
+                (st.tree_spacing_m, 0),
+                (st.parked_car_spacing_m, 1),
+                (st.lamp_spacing_m, 2),
+            ] {
                 if spacing <= 0.0 || (kind == 2 && side < 0.0) {
                     continue;
                 }
@@ -290,7 +337,11 @@ fn build_street(b: &mut Builder, st: &Street) {
                             }));
                         }
                         1 => {
-                            let color = [b.rng.random_range(0.1..0.8), b.rng.random_range(0.1..0.8), b.rng.random_range(0.1..0.8)];
+                            let color = [
+                                b.rng.random_range(0.1..0.8),
+                                b.rng.random_range(0.1..0.8),
+                                b.rng.random_range(0.1..0.8),
+                            ];
                             let paint = b.material(&MaterialSpec::Paint { color });
                             b.boxed([p.x, p.y], [4.2, 1.8, 0.8], yaw, 0.25, paint);
                             b.boxed([p.x, p.y], [2.2, 1.6, 0.55], yaw, 1.05, glass);
@@ -336,10 +387,17 @@ pub fn build_world(world: &WorldDescription, seed: u64) -> Result<BuiltWorld> {
     }
     let mut occluders = Vec::new();
     for o in &world.occluders {
-        let base = if o.path.is_empty() { world.route.points() } else { o.path.clone() };
+        let base = if o.path.is_empty() {
+            world.route.points()
+        } else {
+            o.path.clone()
+        };
         let looped = o.path.is_empty() && world.route.is_loop();
         let path = if o.offset_m != 0.0 {
-            offset_polyline(&base, false, o.offset_m).iter().map(|p| [p.x, p.y]).collect()
+            offset_polyline(&base, false, o.offset_m)
+                .iter()
+                .map(|p| [p.x, p.y])
+                .collect()
         } else {
             base
         };
@@ -355,15 +413,32 @@ pub fn build_world(world: &WorldDescription, seed: u64) -> Result<BuiltWorld> {
             texture,
         });
     }
-    let Builder { prims, textures, lamps, .. } = b;
-    let walls_only = Scene::new(prims.clone(), textures.clone(), Vec::new(), Vec::new(), ground, ceiling);
+    let Builder {
+        prims,
+        textures,
+        lamps,
+        ..
+    } = b;
+    let walls_only = Scene::new(
+        prims.clone(),
+        textures.clone(),
+        Vec::new(),
+        Vec::new(),
+        ground,
+        ceiling,
+    );
     let tags = place_tags(world, &walls_only);
     let mut prims = prims;
     let mut textures = textures;
     for t in &tags {
         textures.push(tag_texture(t.id)?);
         let (origin, r, u) = t.bitmap_quad();
-        let q = Quad::new(origin + t.normal * TAG_OFFSET_M, r, u, (textures.len() - 1) as u32);
+        let q = Quad::new(
+            origin + t.normal * TAG_OFFSET_M,
+            r,
+            u,
+            (textures.len() - 1) as u32,
+        );
         prims.push(Prim::Quad(q));
     }
     let scene = Scene::new(prims, textures, lamps, occluders, ground, ceiling);
@@ -390,7 +465,11 @@ fn place_tags(world: &WorldDescription, scene: &Scene) -> Vec<PlacedTag> {
     }
     if layout.at_turns {
         for (i, seg) in segs.iter().enumerate() {
-            let next = segs.get(i + 1).or(if world.route.is_loop() { segs.first() } else { None });
+            let next = segs.get(i + 1).or(if world.route.is_loop() {
+                segs.first()
+            } else {
+                None
+            });
             if let Some(next) = next {
                 if seg.1.dot(&next.1) < 0.7 {
                     candidates.push((seg.0 + seg.1 * seg.2, seg.1));
@@ -402,7 +481,9 @@ fn place_tags(world: &WorldDescription, scene: &Scene) -> Vec<PlacedTag> {
     for (p, dir) in candidates {
         let o = Point3::new(p.x, p.y, layout.height_m);
         let d = Vector3::new(dir.x, dir.y, 0.0);
-        let Some(hit) = scene.cast(&o, &d, layout.max_wall_distance_m, &[]) else { continue };
+        let Some(hit) = scene.cast(&o, &d, layout.max_wall_distance_m, &[]) else {
+            continue;
+        };
         if hit.normal.z.abs() > 0.1 {
             continue;
         }
@@ -422,10 +503,24 @@ mod tests {
 
     #[test]
     fn offset_of_a_square_is_a_square() {
-        let sq = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0], [0.0, 0.0]];
+        let sq = [
+            [0.0, 0.0],
+            [10.0, 0.0],
+            [10.0, 10.0],
+            [0.0, 10.0],
+            [0.0, 0.0],
+        ];
         let inner = offset_polyline(&sq, true, 1.0);
-        assert!((inner[0] - Vector2::new(1.0, 1.0)).norm() < 1e-9, "{:?}", inner[0]);
-        assert!((inner[1] - Vector2::new(9.0, 1.0)).norm() < 1e-9, "{:?}", inner[1]);
+        assert!(
+            (inner[0] - Vector2::new(1.0, 1.0)).norm() < 1e-9,
+            "{:?}",
+            inner[0]
+        );
+        assert!(
+            (inner[1] - Vector2::new(9.0, 1.0)).norm() < 1e-9,
+            "{:?}",
+            inner[1]
+        );
         let outer = offset_polyline(&sq, true, -1.0);
         assert!((outer[2] - Vector2::new(11.0, 11.0)).norm() < 1e-9);
     }

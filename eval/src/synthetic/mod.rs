@@ -11,6 +11,11 @@ pub mod walk;
 
 pub mod build;
 pub mod camera;
+pub mod colmap_export;
+pub mod mapping;
+pub mod output;
+pub mod render;
+pub mod scenario;
 pub mod scene;
 pub mod tags;
 pub mod texture;

@@ -40,20 +40,34 @@ pub struct Quad {
 
 impl Quad {
     /// A quad from its corner, two edge vectors (orthogonal) and texture.
-    pub fn new(origin: Point3<f64>, edge_u: Vector3<f64>, edge_v: Vector3<f64>, texture: u32) -> Self {
+    pub fn new(
+        origin: Point3<f64>,
+        edge_u: Vector3<f64>,
+        edge_v: Vector3<f64>,
+        texture: u32,
+    ) -> Self {
         let (u_len, v_len) = (edge_u.norm(), edge_v.norm());
         let (u, v) = (edge_u / u_len, edge_v / v_len);
-        Self { origin, u, v, normal: u.cross(&v), u_len, v_len, texture, uv_offset: [0.0, 0.0] }
+        Self {
+            origin,
+            u,
+            v,
+            normal: u.cross(&v),
+            u_len,
+            v_len,
+            texture,
+            uv_offset: [0.0, 0.0],
+        }
     }
 
-    /// Ray intersection: distance and surface coordinates (a, b) in metres.
-    fn intersect(&self, o: &Point3<f64>, d: &Vector3<f64>) -> Option<(f64, f64, f64)> {
+    /// Ray intersection closer than `t_max`: distance and surface coordinates (a, b), metres.
+    fn intersect(&self, o: &Point3<f64>, d: &Vector3<f64>, t_max: f64) -> Option<(f64, f64, f64)> {
         let denom = d.dot(&self.normal);
         if denom.abs() < 1e-12 {
             return None;
         }
         let t = (self.origin - o).dot(&self.normal) / denom;
-        if t < MIN_T {
+        if !(t > MIN_T && t < t_max) {
             return None;
         }
         let local = o + d * t - self.origin;
@@ -159,7 +173,10 @@ impl MovingBox {
             let len = dist2(w[0], w[1]);
             if s <= acc + len || len <= 0.0 {
                 let f = if len > 0.0 { (s - acc) / len } else { 0.0 };
-                let p = [w[0][0] + (w[1][0] - w[0][0]) * f, w[0][1] + (w[1][1] - w[0][1]) * f];
+                let p = [
+                    w[0][0] + (w[1][0] - w[0][0]) * f,
+                    w[0][1] + (w[1][1] - w[0][1]) * f,
+                ];
                 let mut yaw = (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]);
                 if reverse ^ (self.speed_mps < 0.0) {
                     yaw += std::f64::consts::PI;
@@ -178,24 +195,35 @@ fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
 
 fn bounds_of(pts: impl Iterator<Item = [f64; 2]>) -> [f64; 4] {
     pts.fold([f64::MAX, f64::MAX, f64::MIN, f64::MIN], |b, p| {
-        [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])]
+        [
+            b[0].min(p[0]),
+            b[1].min(p[1]),
+            b[2].max(p[0]),
+            b[3].max(p[1]),
+        ]
     })
 }
 
 /// The quads of a box: footprint centre, size (length along yaw, width, height), bottom z.
 /// Without the bottom face. Tiling textures get metre coordinates; faces share `texture`.
-pub fn box_quads(center: [f64; 2], size: [f64; 3], yaw: f64, bottom: f64, texture: u32) -> Vec<Quad> {
+pub fn box_quads(
+    center: [f64; 2],
+    size: [f64; 3],
+    yaw: f64,
+    bottom: f64,
+    texture: u32,
+) -> Vec<Quad> {
     let (c, s) = (yaw.cos(), yaw.sin());
     let ex = Vector3::new(c, s, 0.0) * size[0];
     let ey = Vector3::new(-s, c, 0.0) * size[1];
     let ez = Vector3::new(0.0, 0.0, size[2]);
     let base = Point3::new(center[0], center[1], bottom) - ex / 2.0 - ey / 2.0;
     vec![
-        Quad::new(base, ex, ez, texture),               // front (-y side), normal -y
-        Quad::new(base + ex + ey, -ex, ez, texture),    // back, normal +y
-        Quad::new(base + ey, -ey, ez, texture),         // -x side
-        Quad::new(base + ex, ey, ez, texture),          // +x side
-        Quad::new(base + ez, ex, ey, texture),          // top
+        Quad::new(base, ex, ez, texture), // front (-y side), normal -y
+        Quad::new(base + ex + ey, -ex, ez, texture), // back, normal +y
+        Quad::new(base + ey, -ey, ez, texture), // -x side
+        Quad::new(base + ex, ey, ez, texture), // +x side
+        Quad::new(base + ez, ex, ey, texture), // top
     ]
 }
 
@@ -242,7 +270,8 @@ struct Grid {
 
 impl Grid {
     fn cell_range(&self, b: [f64; 4]) -> (usize, usize, usize, usize) {
-        let c = |v: f64, m: f64, n: usize| (((v - m) / CELL_M).floor().max(0.0) as usize).min(n - 1);
+        let c =
+            |v: f64, m: f64, n: usize| (((v - m) / CELL_M).floor().max(0.0) as usize).min(n - 1);
         (
             c(b[0], self.min[0], self.dims[0]),
             c(b[1], self.min[1], self.dims[1]),
@@ -292,7 +321,12 @@ impl Scene {
         }
         for (i, l) in lamps.iter().enumerate() {
             let p = l.position;
-            let lb = [p.x - l.radius, p.y - l.radius, p.x + l.radius, p.y + l.radius];
+            let lb = [
+                p.x - l.radius,
+                p.y - l.radius,
+                p.x + l.radius,
+                p.y + l.radius,
+            ];
             let (x0, y0, x1, y1) = grid.cell_range(lb);
             for y in y0..=y1 {
                 for x in x0..=x1 {
@@ -300,7 +334,15 @@ impl Scene {
                 }
             }
         }
-        Self { prims, textures, lamps, occluders, ground_texture, ceiling, grid }
+        Self {
+            prims,
+            textures,
+            lamps,
+            occluders,
+            ground_texture,
+            ceiling,
+            grid,
+        }
     }
 
     /// Lamps whose range may cover the horizontal position of `p`.
@@ -324,7 +366,13 @@ impl Scene {
 
     /// Nearest hit along the unit ray `o + t d`, `t < t_max`, against static geometry and the
     /// given occluder quads.
-    pub fn cast(&self, o: &Point3<f64>, d: &Vector3<f64>, t_max: f64, occluders: &[Quad]) -> Option<Hit> {
+    pub fn cast(
+        &self,
+        o: &Point3<f64>,
+        d: &Vector3<f64>,
+        t_max: f64,
+        occluders: &[Quad],
+    ) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         let mut best_t = t_max;
         // Planes.
@@ -347,17 +395,15 @@ impl Scene {
             }
         }
         for q in occluders {
-            if let Some((t, a, b)) = q.intersect(o, d) {
-                if t < best_t {
-                    best_t = t;
-                    best = Some(Hit {
-                        t,
-                        normal: facing(q.normal, d),
-                        texture: q.texture,
-                        uv: [a / q.u_len, b / q.v_len],
-                        is_static: false,
-                    });
-                }
+            if let Some((t, a, b)) = q.intersect(o, d, best_t) {
+                best_t = t;
+                best = Some(Hit {
+                    t,
+                    normal: facing(q.normal, d),
+                    texture: q.texture,
+                    uv: [a / q.u_len, b / q.v_len],
+                    is_static: false,
+                });
             }
         }
         self.traverse(o, d, &mut best_t, &mut best);
@@ -365,33 +411,44 @@ impl Scene {
     }
 
     fn plane_hit(&self, t: f64, p: Point3<f64>, normal: Vector3<f64>, texture: u32) -> Hit {
-        Hit { t, normal, texture, uv: [p.x, p.y], is_static: true }
+        Hit {
+            t,
+            normal,
+            texture,
+            uv: [p.x, p.y],
+            is_static: true,
+        }
     }
 
-    fn test_cell(&self, cell: usize, o: &Point3<f64>, d: &Vector3<f64>, best_t: &mut f64, best: &mut Option<Hit>) {
+    fn test_cell(
+        &self,
+        cell: usize,
+        o: &Point3<f64>,
+        d: &Vector3<f64>,
+        best_t: &mut f64,
+        best: &mut Option<Hit>,
+    ) {
         for &i in &self.grid.cells[cell] {
             match &self.prims[i as usize] {
                 Prim::Quad(q) => {
-                    if let Some((t, a, b)) = q.intersect(o, d) {
-                        if t < *best_t {
-                            *best_t = t;
-                            let tiled = matches!(
-                                self.textures[q.texture as usize].mapping,
-                                super::texture::Mapping::Tiling { .. }
-                            );
-                            let uv = if tiled {
-                                [a + q.uv_offset[0], b + q.uv_offset[1]]
-                            } else {
-                                [a / q.u_len, b / q.v_len]
-                            };
-                            *best = Some(Hit {
-                                t,
-                                normal: facing(q.normal, d),
-                                texture: q.texture,
-                                uv,
-                                is_static: true,
-                            });
-                        }
+                    if let Some((t, a, b)) = q.intersect(o, d, *best_t) {
+                        *best_t = t;
+                        let tiled = matches!(
+                            self.textures[q.texture as usize].mapping,
+                            super::texture::Mapping::Tiling { .. }
+                        );
+                        let uv = if tiled {
+                            [a + q.uv_offset[0], b + q.uv_offset[1]]
+                        } else {
+                            [a / q.u_len, b / q.v_len]
+                        };
+                        *best = Some(Hit {
+                            t,
+                            normal: facing(q.normal, d),
+                            texture: q.texture,
+                            uv,
+                            is_static: true,
+                        });
                     }
                 }
                 Prim::Sphere(s) => {
@@ -417,9 +474,18 @@ impl Scene {
 
     /// 2-D DDA over the grid cells under the ray, stopping once the best hit is closer than
     /// the next cell boundary.
-    fn traverse(&self, o: &Point3<f64>, d: &Vector3<f64>, best_t: &mut f64, best: &mut Option<Hit>) {
+    fn traverse(
+        &self,
+        o: &Point3<f64>,
+        d: &Vector3<f64>,
+        best_t: &mut f64,
+        best: &mut Option<Hit>,
+    ) {
         let g = &self.grid;
-        let max = [g.min[0] + g.dims[0] as f64 * CELL_M, g.min[1] + g.dims[1] as f64 * CELL_M];
+        let max = [
+            g.min[0] + g.dims[0] as f64 * CELL_M,
+            g.min[1] + g.dims[1] as f64 * CELL_M,
+        ];
         let (mut t0, mut t1) = (0.0f64, *best_t);
         for k in 0..2 {
             let (ok, dk) = (o[k], d[k]);
@@ -442,7 +508,9 @@ impl Scene {
         let mut t_next = [f64::INFINITY; 2];
         let mut t_delta = [f64::INFINITY; 2];
         for k in 0..2 {
-            let c = ((p[k] - g.min[k]) / CELL_M).floor().clamp(0.0, (g.dims[k] - 1) as f64);
+            let c = ((p[k] - g.min[k]) / CELL_M)
+                .floor()
+                .clamp(0.0, (g.dims[k] - 1) as f64);
             cell[k] = c as usize;
             if d[k] > 1e-12 {
                 step[k] = 1;
@@ -503,7 +571,11 @@ mod tests {
             Vector3::new(0.0, 0.0, 3.0),
             0,
         );
-        let ball = Sphere { center: Point3::new(0.0, 8.0, 1.0), radius: 0.5, texture: 0 };
+        let ball = Sphere {
+            center: Point3::new(0.0, 8.0, 1.0),
+            radius: 0.5,
+            texture: 0,
+        };
         Scene::new(
             vec![Prim::Quad(wall), Prim::Sphere(ball)],
             vec![emissive([1.0; 3])],
@@ -529,7 +601,9 @@ mod tests {
         assert!(s.cast(&o, &-Vector3::x(), 100.0, &[]).is_none());
         // From outside the grid, towards the scene.
         let far = Point3::new(-50.0, 0.0, 1.0);
-        let h = s.cast(&far, &Vector3::x(), 100.0, &[]).expect("wall from afar");
+        let h = s
+            .cast(&far, &Vector3::x(), 100.0, &[])
+            .expect("wall from afar");
         assert!((h.t - 55.0).abs() < 1e-9);
     }
 

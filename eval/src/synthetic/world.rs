@@ -13,6 +13,8 @@ use serde::{Deserialize, Serialize};
 
 use reloc_pdr_core::{Error, Result};
 
+use super::walk::WalkConfig;
+
 /// One route waypoint: a 2-D point in the world frame and how long the walker stands there.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -49,9 +51,7 @@ impl Route {
     /// Whether the route ends where it starts (within 1 cm).
     pub fn is_loop(&self) -> bool {
         match (self.waypoints.first(), self.waypoints.last()) {
-            (Some(a), Some(b)) if self.waypoints.len() > 2 => {
-                (a.x - b.x).hypot(a.y - b.y) < 0.01
-            }
+            (Some(a), Some(b)) if self.waypoints.len() > 2 => (a.x - b.x).hypot(a.y - b.y) < 0.01,
             _ => false,
         }
     }
@@ -69,12 +69,16 @@ impl Route {
         }
         for (i, w) in self.waypoints.iter().enumerate() {
             if !(w.x.is_finite() && w.y.is_finite() && w.stop_s.is_finite()) || w.stop_s < 0.0 {
-                return Err(format!("route waypoint {i}: non-finite value or negative stop"));
+                return Err(format!(
+                    "route waypoint {i}: non-finite value or negative stop"
+                ));
             }
         }
         for (i, w) in self.waypoints.windows(2).enumerate() {
             if (w[1].x - w[0].x).hypot(w[1].y - w[0].y) < MIN_SEGMENT_M {
-                return Err(format!("route segment {i} is shorter than {MIN_SEGMENT_M} m"));
+                return Err(format!(
+                    "route segment {i} is shorter than {MIN_SEGMENT_M} m"
+                ));
             }
         }
         Ok(())
@@ -420,6 +424,9 @@ pub struct WorldDescription {
     pub camera: CameraSpec,
     /// Mapping capture.
     pub mapping: MappingSpec,
+    /// The pedestrian walk (gait, phone holding, IMU errors); defaults when absent.
+    #[serde(default)]
+    pub walk: WalkConfig,
 }
 
 /// Names of the built-in scenarios.
@@ -434,10 +441,13 @@ impl WorldDescription {
 
     /// Parses and validates a world description; `path` names the source in errors.
     pub fn from_json(text: &str, path: &Path) -> Result<Self> {
-        let world: Self = serde_json::from_str(text).map_err(|e| {
-            Error::parse(path, e.line(), "world description", e.to_string())
-        })?;
+        let world: Self = serde_json::from_str(text)
+            .map_err(|e| Error::parse(path, e.line(), "world description", e.to_string()))?;
         world.validate().map_err(|m| Error::invalid(path, m))?;
+        world
+            .walk
+            .validate()
+            .map_err(|e| Error::invalid(path, format!("walk: {e}")))?;
         Ok(world)
     }
 
@@ -465,7 +475,9 @@ impl WorldDescription {
         let non_negative = |v: f64| v.is_finite() && v >= 0.0;
         for (i, c) in self.corridors.iter().enumerate() {
             if c.path.len() < 2 || !positive(c.width_m) || !positive(c.height_m) {
-                return Err(format!("corridor {i}: needs >= 2 points, width and height > 0"));
+                return Err(format!(
+                    "corridor {i}: needs >= 2 points, width and height > 0"
+                ));
             }
             if ![c.lamp_spacing_m, c.door_spacing_m, c.poster_spacing_m]
                 .iter()
@@ -483,7 +495,9 @@ impl WorldDescription {
         }
         for (i, s) in self.streets.iter().enumerate() {
             if s.path.len() < 2 || s.facades.is_empty() {
-                return Err(format!("street {i}: needs >= 2 points and a facade material"));
+                return Err(format!(
+                    "street {i}: needs >= 2 points and a facade material"
+                ));
             }
             if !(positive(s.building_depth_m)
                 && positive(s.building_length_m[0])

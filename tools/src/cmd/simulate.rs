@@ -1,10 +1,135 @@
-//! `reloc-pdr simulate`: Generate a synthetic scenario with ground truth.
+//! `reloc-pdr simulate`: generate a synthetic scenario with ground truth (rendered mapping and
+//! query images, COLMAP export, IMU, markers, true steps) from a built-in or user world file.
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use reloc_pdr_eval::synthetic::scenario::{simulate, Progress, SimulateOptions};
+use reloc_pdr_eval::synthetic::world::{WorldDescription, BUILTIN_SCENARIOS};
 
 /// Arguments of `reloc-pdr simulate`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Built-in scenario: corridor, overcast, night or tiny.
+    #[arg(long, conflicts_with = "world")]
+    scenario: Option<String>,
+    /// A world description file (JSON; copy one of eval/scenarios/*.json to start).
+    #[arg(long)]
+    world: Option<PathBuf>,
+    /// Random seed (the output is a deterministic function of world, seed and size).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Image size WIDTHxHEIGHT (default: the world's camera, e.g. 640x480; the paper: 600x800).
+    #[arg(long, value_parser = parse_size)]
+    size: Option<(u32, u32)>,
+    /// Print the built-in world description of --scenario as JSON and exit.
+    #[arg(long)]
+    print_world: bool,
+}
+
+fn parse_size(text: &str) -> Result<(u32, u32), String> {
+    let (w, h) = text
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("`{text}` is not WIDTHxHEIGHT"))?;
+    let parse = |v: &str| {
+        v.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("`{v}` is not a pixel count"))
+    };
+    let (w, h) = (parse(w)?, parse(h)?);
+    if w < 16 || h < 16 || w > 8192 || h > 8192 {
+        return Err(format!("{w}x{h}: each side must be 16..=8192 pixels"));
+    }
+    Ok((w, h))
+}
+
+/// Progress bars, one per stage.
+struct Bars {
+    bar: Mutex<Option<ProgressBar>>,
+}
+
+impl Progress for Bars {
+    fn start(&self, stage: &str, total: usize) {
+        let bar = ProgressBar::new(total as u64);
+        if let Ok(style) =
+            ProgressStyle::with_template("{msg:>16} [{bar:40}] {pos}/{len} {elapsed_precise}")
+        {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar.set_message(stage.to_owned());
+        if let Ok(mut b) = self.bar.lock() {
+            if let Some(old) = b.take() {
+                old.finish();
+            }
+            *b = Some(bar);
+        }
+    }
+
+    fn advance(&self) {
+        if let Ok(b) = self.bar.lock() {
+            if let Some(bar) = b.as_ref() {
+                bar.inc(1);
+            }
+        }
+    }
+}
 
 /// Runs the subcommand.
-pub fn execute(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`simulate` is being built")
+pub fn execute(args: Args) -> anyhow::Result<()> {
+    let world = match (&args.scenario, &args.world) {
+        (Some(name), None) => WorldDescription::builtin(name)?,
+        (None, Some(path)) => WorldDescription::from_file(path)?,
+        _ => bail!(
+            "give --scenario NAME ({}) or --world FILE",
+            BUILTIN_SCENARIOS.join(", ")
+        ),
+    };
+    if args.print_world {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&world).context("serialising the world")?
+        );
+        return Ok(());
+    }
+    let options = SimulateOptions {
+        seed: args.seed,
+        size: args.size,
+        out: args.out.clone(),
+    };
+    let started = Instant::now();
+    let bars = Bars {
+        bar: Mutex::new(None),
+    };
+    let summary = simulate(&world, &options, &bars).with_context(|| {
+        format!(
+            "generating scenario `{}` into {}",
+            world.name,
+            args.out.display()
+        )
+    })?;
+    if let Ok(mut b) = bars.bar.lock() {
+        if let Some(bar) = b.take() {
+            bar.finish();
+        }
+    }
+    println!(
+        "{}: {} mapping images, {} query images, {} steps, {} tags, {} 3-D points; walk {:.1} m in {:.1} s; {:.1} s",
+        summary.name,
+        summary.mapping_images,
+        summary.query_images,
+        summary.steps,
+        summary.tags,
+        summary.points3d,
+        summary.walk_length_m,
+        summary.walk_duration_s,
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
 }

@@ -1,0 +1,363 @@
+//! COLMAP text export of the mapping capture, as a real SfM run would give it: in an unknown
+//! frame (a random similarity of the world), with small pose noise, and 3-D points that are
+//! true surface points seen in at least two mapping images.
+//!
+//! - Frame: `world = scale · R · colmap + t` with log-uniform scale in
+//!   [[`MIN_SCALE`], [`MAX_SCALE`]], a uniformly random rotation and a translation uniform in
+//!   ±[`MAX_TRANSLATION`] per axis. A camera's `cam_from_colmap` is its (noisy)
+//!   `cam_from_world` composed with that similarity, with the translation divided by the scale
+//!   (the model's own unit).
+//! - Pose noise: each camera's world pose is perturbed before export by a rotation with
+//!   Gaussian axis-angle components (σ = `pose_noise_deg`) and a Gaussian position offset
+//!   (σ = `pose_noise_m` per axis), world units.
+//! - Points: each mapping image casts `points_per_image` rays on a jittered grid; a static
+//!   surface hit is kept if it is also visible (in frame, not occluded, occluders at that
+//!   image's time) in at least one of the [`TRACK_WINDOW`] neighbouring images on each side.
+//!   Its observations are the exact projections through the true poses plus Gaussian keypoint
+//!   noise ([`KEYPOINT_NOISE_PX`]); `ERROR` is the mean reprojection error through the
+//!   exported (noisy) poses.
+
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use reloc_pdr_maps::colmap::{
+    Camera, CameraModel, Image, Point2D, Point3D, Reconstruction, TrackElement,
+};
+
+use super::camera::Intrinsics;
+use super::mapping::MappingFrame;
+use super::scene::Scene;
+use super::world::MappingSpec;
+
+/// Smallest random scale of the COLMAP frame.
+pub const MIN_SCALE: f64 = 0.2;
+/// Largest random scale of the COLMAP frame.
+pub const MAX_SCALE: f64 = 5.0;
+/// Largest random translation per axis, world metres.
+pub const MAX_TRANSLATION: f64 = 50.0;
+/// Neighbouring images (each side) searched for further observations of a point.
+pub const TRACK_WINDOW: usize = 8;
+/// Standard deviation of the keypoint position noise, pixels.
+pub const KEYPOINT_NOISE_PX: f64 = 0.3;
+/// Visibility test: allowed difference between the ray hit and the point distance, metres,
+/// plus this fraction of the distance.
+const VISIBILITY_TOL_M: f64 = 0.01;
+const VISIBILITY_TOL_REL: f64 = 0.002;
+/// Longest distance at which a surface point is sampled, metres.
+const MAX_POINT_DISTANCE_M: f64 = 40.0;
+
+/// A similarity transform `world = scale · rotation · x + translation`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Similarity {
+    /// Scale.
+    pub scale: f64,
+    /// Rotation.
+    pub rotation: Rotation3<f64>,
+    /// Translation, world metres.
+    pub translation: Vector3<f64>,
+}
+
+/// JSON form of a similarity: `{"scale", "rotation" (3x3 row-major), "translation"}`.
+#[derive(Debug, Clone, Serialize)]
+pub struct SimilarityJson {
+    /// Scale.
+    pub scale: f64,
+    /// Rotation matrix rows.
+    pub rotation: [[f64; 3]; 3],
+    /// Translation.
+    pub translation: [f64; 3],
+}
+
+impl Similarity {
+    /// Maps a point.
+    pub fn apply(&self, x: &Point3<f64>) -> Point3<f64> {
+        Point3::from(self.rotation * x.coords * self.scale + self.translation)
+    }
+
+    /// The inverse similarity.
+    pub fn inverse(&self) -> Self {
+        let rotation = self.rotation.inverse();
+        Self {
+            scale: 1.0 / self.scale,
+            rotation,
+            translation: -(rotation * self.translation) / self.scale,
+        }
+    }
+
+    /// A random similarity (see the module docs).
+    pub fn random(rng: &mut ChaCha8Rng) -> Self {
+        let scale = (rng.random_range(MIN_SCALE.ln()..MAX_SCALE.ln())).exp();
+        // Uniform rotation: a normalised 4-D Gaussian quaternion.
+        let q = nalgebra::Quaternion::new(gauss(rng), gauss(rng), gauss(rng), gauss(rng));
+        let rotation = UnitQuaternion::from_quaternion(q).to_rotation_matrix();
+        let translation = Vector3::new(
+            rng.random_range(-MAX_TRANSLATION..MAX_TRANSLATION),
+            rng.random_range(-MAX_TRANSLATION..MAX_TRANSLATION),
+            rng.random_range(-MAX_TRANSLATION..MAX_TRANSLATION),
+        );
+        Self {
+            scale,
+            rotation,
+            translation,
+        }
+    }
+
+    /// JSON form.
+    pub fn to_json(&self) -> SimilarityJson {
+        let m = self.rotation.matrix();
+        SimilarityJson {
+            scale: self.scale,
+            rotation: [
+                [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+                [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+                [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+            ],
+            translation: [self.translation.x, self.translation.y, self.translation.z],
+        }
+    }
+}
+
+fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+    rng.sample(StandardNormal)
+}
+
+/// `cam_from_colmap` of a camera with pose `world_from_cam`, for `world = sim(colmap)`.
+pub fn cam_from_colmap(
+    world_from_cam: &Isometry3<f64>,
+    world_from_colmap: &Similarity,
+) -> Isometry3<f64> {
+    let cam_from_world = world_from_cam.inverse();
+    let r =
+        cam_from_world.rotation * UnitQuaternion::from_rotation_matrix(&world_from_colmap.rotation);
+    let t = (cam_from_world.rotation * world_from_colmap.translation
+        + cam_from_world.translation.vector)
+        / world_from_colmap.scale;
+    Isometry3::from_parts(Translation3::from(t), r)
+}
+
+/// The COLMAP camera of the synthetic intrinsics (PINHOLE without distortion, else OPENCV).
+pub fn colmap_camera(k: &Intrinsics) -> Camera {
+    let (model, params) = if k.k1 == 0.0 {
+        (CameraModel::Pinhole, vec![k.fx, k.fy, k.cx, k.cy])
+    } else {
+        (
+            CameraModel::Opencv,
+            vec![k.fx, k.fy, k.cx, k.cy, k.k1, 0.0, 0.0, 0.0],
+        )
+    };
+    Camera {
+        camera_id: 1,
+        model,
+        width: k.width,
+        height: k.height,
+        params,
+    }
+}
+
+struct Candidate {
+    world: Point3<f64>,
+    rgb: [u8; 3],
+    observations: Vec<(usize, [f64; 2])>,
+}
+
+fn visible(
+    scene: &Scene,
+    frame: &MappingFrame,
+    k: &Intrinsics,
+    x: &Point3<f64>,
+) -> Option<[f64; 2]> {
+    let cam_from_world = frame.world_from_cam.inverse();
+    let uv = k.project(&(cam_from_world * x).coords)?;
+    if !k.contains(uv) {
+        return None;
+    }
+    let o = Point3::from(frame.world_from_cam.translation.vector);
+    let dist = (x - o).norm();
+    let d = (x - o) / dist;
+    let occluders = scene.occluder_quads(Some(frame.t));
+    let hit = scene.cast(&o, &d, dist + 1.0, &occluders)?;
+    (hit.is_static && (hit.t - dist).abs() < VISIBILITY_TOL_M + VISIBILITY_TOL_REL * dist)
+        .then_some(uv)
+}
+
+fn candidates_of(
+    scene: &Scene,
+    frames: &[MappingFrame],
+    i: usize,
+    k: &Intrinsics,
+    per_image: usize,
+    seed: u64,
+) -> Vec<Candidate> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (i as u64).wrapping_mul(0x2545_F491_4F6C_DD1D));
+    let aspect = k.width as f64 / k.height as f64;
+    let rows = ((per_image as f64 / aspect).sqrt().ceil() as usize).max(1);
+    let cols = ((per_image as f64 / rows as f64).ceil() as usize).max(1);
+    let frame = &frames[i];
+    let o = Point3::from(frame.world_from_cam.translation.vector);
+    let occluders = scene.occluder_quads(Some(frame.t));
+    let mut out = Vec::new();
+    for r in 0..rows {
+        for c in 0..cols {
+            let u = (c as f64 + rng.random_range(0.05..0.95)) * k.width as f64 / cols as f64;
+            let v = (r as f64 + rng.random_range(0.05..0.95)) * k.height as f64 / rows as f64;
+            let d = frame.world_from_cam.rotation * k.unproject(u, v);
+            let Some(hit) = scene.cast(&o, &d, MAX_POINT_DISTANCE_M, &occluders) else {
+                continue;
+            };
+            if !hit.is_static {
+                continue;
+            }
+            let x = o + d * hit.t;
+            let (albedo, _) = scene.textures[hit.texture as usize].sample(hit.uv[0], hit.uv[1]);
+            let rgb = albedo.map(|a| (a.clamp(0.0, 1.0) * 255.0).round() as u8);
+            let lo = i.saturating_sub(TRACK_WINDOW);
+            let hi = (i + TRACK_WINDOW).min(frames.len() - 1);
+            let observations: Vec<(usize, [f64; 2])> = (lo..=hi)
+                .filter_map(|j| {
+                    if j == i {
+                        Some((j, [u, v]))
+                    } else {
+                        visible(scene, &frames[j], k, &x).map(|uv| (j, uv))
+                    }
+                })
+                .collect();
+            if observations.len() >= 2 {
+                out.push(Candidate {
+                    world: x,
+                    rgb,
+                    observations,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// Builds the COLMAP model of the mapping frames (image `i` is id `i + 1`, named
+/// `names[i]`) in the frame `world_from_colmap`, with pose and keypoint noise from `seed`.
+/// Returns the model.
+pub fn export_mapping(
+    scene: &Scene,
+    frames: &[MappingFrame],
+    names: &[String],
+    k: &Intrinsics,
+    spec: &MappingSpec,
+    world_from_colmap: &Similarity,
+    seed: u64,
+) -> Reconstruction {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let colmap_from_world = world_from_colmap.inverse();
+    let noisy: Vec<Isometry3<f64>> = frames
+        .iter()
+        .map(|f| {
+            let axis = Vector3::new(gauss(&mut rng), gauss(&mut rng), gauss(&mut rng))
+                * spec.pose_noise_deg.to_radians();
+            let dt =
+                Vector3::new(gauss(&mut rng), gauss(&mut rng), gauss(&mut rng)) * spec.pose_noise_m;
+            let rot = UnitQuaternion::from_scaled_axis(axis) * f.world_from_cam.rotation;
+            Isometry3::from_parts(
+                Translation3::from(f.world_from_cam.translation.vector + dt),
+                rot,
+            )
+        })
+        .collect();
+    let mut model = Reconstruction::default();
+    model.cameras.insert(1, colmap_camera(k));
+    let cams: Vec<Isometry3<f64>> = noisy
+        .iter()
+        .map(|p| cam_from_colmap(p, world_from_colmap))
+        .collect();
+    for (i, cam) in cams.iter().enumerate() {
+        let id = i as u32 + 1;
+        model.images.insert(
+            id,
+            Image {
+                image_id: id,
+                cam_from_world: *cam,
+                camera_id: 1,
+                name: names[i].clone(),
+                points2d: Vec::new(),
+            },
+        );
+    }
+    let per_frame: Vec<Vec<Candidate>> = (0..frames.len())
+        .into_par_iter()
+        .map(|i| candidates_of(scene, frames, i, k, spec.points_per_image, seed))
+        .collect();
+    let mut next_id = 1u64;
+    for cand in per_frame.into_iter().flatten() {
+        let xc = colmap_from_world.apply(&cand.world);
+        let mut track = Vec::with_capacity(cand.observations.len());
+        let mut err_sum = 0.0;
+        for (j, uv) in &cand.observations {
+            let noisy_uv = [
+                uv[0] + KEYPOINT_NOISE_PX * gauss(&mut rng),
+                uv[1] + KEYPOINT_NOISE_PX * gauss(&mut rng),
+            ];
+            let Some(image) = model.images.get_mut(&(*j as u32 + 1)) else {
+                continue;
+            };
+            if let Some(p) = k.project(&(cams[*j] * xc).coords) {
+                err_sum += (p[0] - noisy_uv[0]).hypot(p[1] - noisy_uv[1]);
+            }
+            track.push(TrackElement {
+                image_id: image.image_id,
+                point2d_idx: image.points2d.len() as u32,
+            });
+            image.points2d.push(Point2D {
+                xy: noisy_uv,
+                point3d_id: Some(next_id),
+            });
+        }
+        let error = err_sum / track.len().max(1) as f64;
+        model.points3d.insert(
+            next_id,
+            Point3D {
+                point3d_id: next_id,
+                xyz: xc,
+                rgb: cand.rgb,
+                error,
+                track,
+            },
+        );
+        next_id += 1;
+    }
+    model
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn similarity_inverse_and_camera_transfer() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let sim = Similarity::random(&mut rng);
+        let x = Point3::new(1.0, -2.0, 0.5);
+        let back = sim.apply(&sim.inverse().apply(&x));
+        assert!((back - x).norm() < 1e-9);
+        let world_from_cam = Isometry3::from_parts(
+            Translation3::new(3.0, 1.0, 1.4),
+            UnitQuaternion::from_euler_angles(0.2, -0.1, 1.0),
+        );
+        let k = Intrinsics::from_hfov(640, 480, 60.0, 0.0);
+        let p_world = Point3::new(6.0, 2.0, 1.0);
+        let expect = k
+            .project(&(world_from_cam.inverse() * p_world).coords)
+            .expect("front");
+        let c = cam_from_colmap(&world_from_cam, &sim);
+        let got = k
+            .project(&(c * sim.inverse().apply(&p_world)).coords)
+            .expect("front");
+        assert!((expect[0] - got[0]).abs() < 1e-6 && (expect[1] - got[1]).abs() < 1e-6);
+        // The camera centre maps back to the world through the similarity.
+        let centre = Point3::from(c.inverse().translation.vector);
+        assert!(
+            (sim.apply(&centre) - Point3::from(world_from_cam.translation.vector)).norm() < 1e-9
+        );
+    }
+}

@@ -1,0 +1,285 @@
+//! Ray-cast image formation of the synthetic phone camera.
+//!
+//! Per pixel (`supersample`² rays, averaged): radiance = albedo · irradiance + emission, with
+//! irradiance = ambient · (0.7 + 0.3 n_z) (an overcast sky dome: floors brighter than walls,
+//! ceilings darker) plus the point lamps in range (`I cosθ / (d² + d₀²)`, faded to zero at
+//! their range; no shadows), then exponential haze towards the sky colour; rays that escape
+//! see the sky.
+//!
+//! Motion blur: the sharp image at the exposure midpoint is gathered along each pixel's image
+//! motion during the exposure: the pixel's world point (static geometry; the direction for the
+//! sky) is projected through the camera poses at `t ± exposure/2`, and samples along that
+//! segment are averaged (exact per-pixel rotation and translation blur for static geometry).
+//!
+//! Sensor: exposure gain, vignetting `1 − v·r²` (r = 1 at the image corner), sRGB-like gamma
+//! 1/2.2, then Gaussian read noise and signal-dependent shot noise (variance
+//! `shot_noise · level`) in 8-bit grey levels, rounding and clipping.
+
+use image::RgbImage;
+use nalgebra::{Isometry3, Point3, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use super::camera::Intrinsics;
+use super::scene::{Hit, Scene};
+use super::world::Lighting;
+
+/// Radiance of an emissive texel (lamp heads, lit windows), exposure units.
+const EMISSIVE_RADIANCE: f64 = 2.0;
+/// Softening distance of the lamps' inverse-square law, metres.
+const LAMP_SOFTENING_M: f64 = 0.3;
+/// Longest ray, metres.
+const MAX_RAY_M: f64 = 250.0;
+/// Most samples along a motion-blur path.
+const MAX_BLUR_SAMPLES: usize = 24;
+/// Display gamma.
+const GAMMA: f64 = 2.2;
+/// Occluders farther than this from the camera are not tested, metres.
+const OCCLUDER_RANGE_M: f64 = 60.0;
+
+/// What the renderer needs besides the scene.
+#[derive(Debug, Clone)]
+pub struct RenderSettings {
+    /// Camera intrinsics.
+    pub intrinsics: Intrinsics,
+    /// Rays per pixel side.
+    pub supersample: u32,
+    /// Light, exposure and noise.
+    pub lighting: Lighting,
+}
+
+/// Linear radiance image with each pixel's world point (None for the sky).
+#[derive(Debug, Clone)]
+pub struct LinearImage {
+    /// Width, pixels.
+    pub width: usize,
+    /// Height, pixels.
+    pub height: usize,
+    /// Row-major linear RGB.
+    pub rgb: Vec<[f64; 3]>,
+    /// World point seen through the pixel centre and whether it is static geometry.
+    pub points: Vec<Option<(Point3<f64>, bool)>>,
+}
+
+fn shade(scene: &Scene, hit: &Hit, p: &Point3<f64>, lighting: &Lighting) -> [f64; 3] {
+    let tex = &scene.textures[hit.texture as usize];
+    let (albedo, emission) = tex.sample(hit.uv[0], hit.uv[1]);
+    let mut irradiance = lighting.ambient * (0.7 + 0.3 * hit.normal.z);
+    for lamp in scene.lamps_near(p) {
+        let l = lamp.position - p;
+        let d2 = l.norm_squared();
+        let d = d2.sqrt();
+        if d >= lamp.radius || d < 1e-9 {
+            continue;
+        }
+        let cos = hit.normal.dot(&l) / d;
+        if cos > 0.0 {
+            let fade = (1.0 - d / lamp.radius).powi(2);
+            irradiance += lamp.intensity * cos / (d2 + LAMP_SOFTENING_M * LAMP_SOFTENING_M) * fade;
+        }
+    }
+    let e = emission * EMISSIVE_RADIANCE;
+    let mut c = [
+        albedo[0] * irradiance + e,
+        albedo[1] * irradiance + e,
+        albedo[2] * irradiance + e,
+    ];
+    if lighting.haze_per_m > 0.0 {
+        let f = (-lighting.haze_per_m * hit.t).exp();
+        for k in 0..3 {
+            c[k] = c[k] * f + lighting.sky[k] * (1.0 - f);
+        }
+    }
+    c
+}
+
+/// Renders the sharp linear image seen by `world_from_cam` at scene time `time`.
+pub fn render_linear(
+    scene: &Scene,
+    settings: &RenderSettings,
+    world_from_cam: &Isometry3<f64>,
+    time: f64,
+) -> LinearImage {
+    let k = &settings.intrinsics;
+    let (w, h) = (k.width as usize, k.height as usize);
+    let o = Point3::from(world_from_cam.translation.vector);
+    let occluders: Vec<_> = scene
+        .occluder_quads(Some(time))
+        .into_iter()
+        .filter(|q| (q.origin - o).norm() < OCCLUDER_RANGE_M)
+        .collect();
+    let ss = settings.supersample.max(1) as usize;
+    let mut rgb = vec![[0.0; 3]; w * h];
+    let mut points = vec![None; w * h];
+    let trace = |d: &Vector3<f64>| match scene.cast(&o, d, MAX_RAY_M, &occluders) {
+        Some(hit) => {
+            let p = o + d * hit.t;
+            (
+                shade(scene, &hit, &p, &settings.lighting),
+                Some((p, hit.is_static)),
+            )
+        }
+        None => (settings.lighting.sky, None),
+    };
+    for y in 0..h {
+        for x in 0..w {
+            let centre = pixel_ray(k, world_from_cam, x as f64 + 0.5, y as f64 + 0.5);
+            let (c, point) = trace(&centre);
+            points[y * w + x] = point;
+            if ss == 1 {
+                rgb[y * w + x] = c;
+                continue;
+            }
+            let mut acc = [0.0; 3];
+            for sy in 0..ss {
+                for sx in 0..ss {
+                    let u = x as f64 + (sx as f64 + 0.5) / ss as f64;
+                    let v = y as f64 + (sy as f64 + 0.5) / ss as f64;
+                    let (c, _) = trace(&pixel_ray(k, world_from_cam, u, v));
+                    for i in 0..3 {
+                        acc[i] += c[i];
+                    }
+                }
+            }
+            let n = (ss * ss) as f64;
+            rgb[y * w + x] = [acc[0] / n, acc[1] / n, acc[2] / n];
+        }
+    }
+    LinearImage {
+        width: w,
+        height: h,
+        rgb,
+        points,
+    }
+}
+
+fn bilinear(img: &LinearImage, x: f64, y: f64) -> [f64; 3] {
+    let (fx, fy) = (
+        (x - 0.5).clamp(0.0, (img.width - 1) as f64),
+        (y - 0.5).clamp(0.0, (img.height - 1) as f64),
+    );
+    let (x0, y0) = (fx.floor() as usize, fy.floor() as usize);
+    let (x1, y1) = ((x0 + 1).min(img.width - 1), (y0 + 1).min(img.height - 1));
+    let (ax, ay) = (fx - x0 as f64, fy - y0 as f64);
+    let p = |xi: usize, yi: usize| img.rgb[yi * img.width + xi];
+    let mut out = [0.0; 3];
+    for (k, o) in out.iter_mut().enumerate() {
+        let top = p(x0, y0)[k] * (1.0 - ax) + p(x1, y0)[k] * ax;
+        let bottom = p(x0, y1)[k] * (1.0 - ax) + p(x1, y1)[k] * ax;
+        *o = top * (1.0 - ay) + bottom * ay;
+    }
+    out
+}
+
+/// Applies motion blur: `start` and `end` are the camera poses at the exposure's ends.
+pub fn motion_blur(
+    img: &LinearImage,
+    k: &Intrinsics,
+    world_from_cam: &Isometry3<f64>,
+    start: &Isometry3<f64>,
+    end: &Isometry3<f64>,
+) -> LinearImage {
+    let (start_inv, end_inv) = (start.inverse(), end.inverse());
+    let mut out = img.clone();
+    for y in 0..img.height {
+        for x in 0..img.width {
+            let i = y * img.width + x;
+            let (pa, pb) = match img.points[i] {
+                Some((p, _)) => (
+                    k.project(&(start_inv * p).coords),
+                    k.project(&(end_inv * p).coords),
+                ),
+                None => {
+                    let d = world_from_cam.rotation * k.unproject(x as f64 + 0.5, y as f64 + 0.5);
+                    (
+                        k.project(&(start_inv.rotation * d)),
+                        k.project(&(end_inv.rotation * d)),
+                    )
+                }
+            };
+            let (Some(pa), Some(pb)) = (pa, pb) else {
+                continue;
+            };
+            let len = (pb[0] - pa[0]).hypot(pb[1] - pa[1]);
+            let n = (len.ceil() as usize + 1).min(MAX_BLUR_SAMPLES);
+            if n < 2 {
+                continue;
+            }
+            // Gather the sharp image along the pixel's motion, centred on the pixel.
+            let (cx, cy) = ((pa[0] + pb[0]) / 2.0, (pa[1] + pb[1]) / 2.0);
+            let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+            let mut acc = [0.0; 3];
+            for s in 0..n {
+                let f = s as f64 / (n - 1) as f64;
+                let (sx, sy) = (
+                    pa[0] + (pb[0] - pa[0]) * f - cx + px,
+                    pa[1] + (pb[1] - pa[1]) * f - cy + py,
+                );
+                let c = bilinear(img, sx, sy);
+                for k in 0..3 {
+                    acc[k] += c[k];
+                }
+            }
+            out.rgb[i] = [acc[0] / n as f64, acc[1] / n as f64, acc[2] / n as f64];
+        }
+    }
+    out
+}
+
+/// Exposure, vignetting, gamma and sensor noise: the 8-bit image the phone would store.
+pub fn develop(img: &LinearImage, lighting: &Lighting, noise_seed: u64) -> RgbImage {
+    let mut rng = ChaCha8Rng::seed_from_u64(noise_seed);
+    let (w, h) = (img.width, img.height);
+    let (hx, hy) = (w as f64 / 2.0, h as f64 / 2.0);
+    let r_max2 = hx * hx + hy * hy;
+    let mut out = RgbImage::new(w as u32, h as u32);
+    for y in 0..h {
+        for x in 0..w {
+            let (dx, dy) = (x as f64 + 0.5 - hx, y as f64 + 0.5 - hy);
+            let vig = 1.0 - lighting.vignetting * (dx * dx + dy * dy) / r_max2;
+            let c = img.rgb[y * w + x];
+            let mut px = [0u8; 3];
+            for k in 0..3 {
+                let linear = (c[k] * lighting.exposure_gain * vig).clamp(0.0, 1.0);
+                let level = 255.0 * linear.powf(1.0 / GAMMA);
+                let sigma = (lighting.read_noise.powi(2) + lighting.shot_noise * level).sqrt();
+                let z: f64 = StandardNormal.sample(&mut rng);
+                px[k] = (level + sigma * z).round().clamp(0.0, 255.0) as u8;
+            }
+            out.put_pixel(x as u32, y as u32, image::Rgb(px));
+        }
+    }
+    out
+}
+
+/// Renders the final image of a camera at `time` whose pose over the exposure is given by
+/// `pose_at(t)` (world_from_cam).
+pub fn render_image(
+    scene: &Scene,
+    settings: &RenderSettings,
+    pose_at: &dyn Fn(f64) -> Isometry3<f64>,
+    time: f64,
+    noise_seed: u64,
+) -> RgbImage {
+    let world_from_cam = pose_at(time);
+    let sharp = render_linear(scene, settings, &world_from_cam, time);
+    let half = settings.lighting.exposure_time_s / 2.0;
+    let img = if half > 0.0 {
+        motion_blur(
+            &sharp,
+            &settings.intrinsics,
+            &world_from_cam,
+            &pose_at(time - half),
+            &pose_at(time + half),
+        )
+    } else {
+        sharp
+    };
+    develop(&img, &settings.lighting, noise_seed)
+}
+
+/// The direction (world frame) of the ray through a pixel position.
+pub fn pixel_ray(k: &Intrinsics, world_from_cam: &Isometry3<f64>, u: f64, v: f64) -> Vector3<f64> {
+    world_from_cam.rotation * k.unproject(u, v)
+}
