@@ -31,7 +31,7 @@ fn load_err(body: &str) -> (Error, String) {
 
 #[test]
 fn missing_file_is_io_naming_the_path() {
-    for format in [None, Some(ImuFormat::Csv)] {
+    for format in [None].into_iter().chain(ImuFormat::ALL.map(Some)) {
         let e = load(Path::new("/nonexistent/walk.csv"), format, DEFAULT_RATE_HZ).unwrap_err();
         assert!(matches!(e, Error::Io { .. }), "{e}");
         assert!(e.to_string().contains("/nonexistent/walk.csv"), "{e}");
