@@ -9,8 +9,11 @@
 //! literature: the ratio of step length to cadence is nearly constant for a person across speeds
 //! and scales with body height, so `L = walk_ratio_per_height · height · 60 · cadence` (60 turns
 //! steps/s into steps/min), times `1 + N(0, step_length_cv)`. Steps that fall on a turn are
-//! shortened by `turn_step_factor`; the first step of a bout (from standing) and the last (to
-//! standing) by `first_step_length_factor` and `last_step_length_factor`. The lengths of a bout
+//! shortened by `turn_step_factor`; the COM progress of the first step of a bout (from
+//! standing, where the COM starts above the feet and reaches only the middle of the first foot
+//! separation) and of the last (to standing) by `first_step_length_factor` and
+//! `last_step_length_factor`; the first step also takes longer (`first_step_time_factor`), so
+//! that the walker accelerates smoothly from rest. The lengths of a bout
 //! are finally scaled (by less than a few % on long bouts) so that they add up exactly to the
 //! path length of the bout.
 //!
@@ -28,7 +31,9 @@
 //! arc is a periodic parabola in phase, whose Fourier series is `Σ 4/(π² n²) cos(2πnΦ)`; the
 //! double-support phase rounds its cusp, modelled by damping the harmonics with
 //! `vertical_harmonics` (n = 1, 2, 3). Normalised to depth 1 at heel strike and 0 at mid-stance
-//! this is the shape `g(Φ)`, and `z_com = −A(t) · g(Φ)` with `A(t)` the per-step depth
+//! this is the shape `g(Φ)`, and `z_com = −A(t) · g(Φ)` with `A(t)` the per-step depth (from the
+//! foot separation at the heel strike, i.e. the nominal step length, also for the first and
+//! last step)
 //! (`× (1 + N(0, excursion_cv))`), smoothly interpolated between heel strikes.
 //!
 //! Forward: the pendulum trades kinetic for potential energy, so the forward speed is highest at
@@ -109,10 +114,10 @@ impl Default for GaitConfig {
             cadence_slow_corr_steps: 30.0,
             step_time_cv: 0.025,
             step_length_cv: 0.03,
-            turn_step_factor: 0.9,
+            turn_step_factor: 0.85,
             first_step_length_factor: 0.6,
             first_step_time_factor: 1.25,
-            last_step_length_factor: 0.7,
+            last_step_length_factor: 0.8,
             settle_step_fraction: 0.6,
             excursion_gain: 0.6,
             excursion_cv: 0.08,
@@ -399,6 +404,7 @@ impl Gait {
         }
         // Nominal lengths and durations, step by step, until the bout distance is covered.
         let mut lengths = Vec::new();
+        let mut separations = Vec::new();
         let mut durations = Vec::new();
         let mut covered = 0.0;
         loop {
@@ -406,21 +412,25 @@ impl Gait {
             let z: f64 = rng.sample(StandardNormal);
             let mut length = config.step_length_m(c) * (1.0 + config.step_length_cv * z).max(0.5);
             let mut duration = 1.0 / c;
+            if (request.on_turn)(s0 + covered + 0.5 * length) {
+                length *= config.turn_step_factor;
+            }
+            // The foot separation at the heel strike sets the COM drop (see the module docs).
+            let separation = length;
             if lengths.is_empty() {
                 length *= config.first_step_length_factor;
                 duration *= config.first_step_time_factor;
             }
-            if (request.on_turn)(s0 + covered + 0.5 * length) {
-                length *= config.turn_step_factor;
-            }
             let last = length * config.last_step_length_factor;
             if lengths.len() >= 2 && covered + last >= distance {
                 lengths.push(last);
+                separations.push(separation);
                 durations.push(duration);
                 break;
             }
             covered += length;
             lengths.push(length);
+            separations.push(separation);
             durations.push(duration);
         }
         let scale = distance / lengths.iter().sum::<f64>();
@@ -456,7 +466,7 @@ impl Gait {
         phase_y.push(n as f64 - 0.5);
         let phase = C2Curve::with_secant_slopes(phase_t.clone(), phase_y);
 
-        let drops: Vec<f64> = lengths
+        let drops: Vec<f64> = separations
             .iter()
             .map(|&l| {
                 let z: f64 = rng.sample(StandardNormal);
@@ -565,6 +575,7 @@ fn shape_raw(harmonics: &[f64; 3], phase: f64) -> f64 {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
     use rand::SeedableRng;

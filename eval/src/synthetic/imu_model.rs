@@ -246,6 +246,7 @@ pub fn synthesize_imu(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
     use nalgebra::{Translation3, UnitQuaternion};

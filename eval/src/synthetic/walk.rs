@@ -34,6 +34,7 @@
 //! - φ sways once per stride (`roll_sway_deg`) plus hand sway.
 //! - Position: the COM's vertical motion reaches the hand scaled by `vertical_gain` (the arm damps
 //!   it), plus the COM's lateral sway and the hand's own sway.
+//!
 //! Hand sway is band-limited noise (a sum of 8 sinusoids with random frequencies in
 //! `hand_band_hz` and random phases, standard deviation `hand_position_sd_m` / `hand_angle_sd_deg`),
 //! gated by the walking envelope like every other oscillation.
@@ -215,7 +216,7 @@ impl Default for WalkConfig {
             rate_hz: 100.0,
             initial_still_s: 3.0,
             final_still_s: 2.0,
-            turn_radius_m: 1.2,
+            turn_radius_m: 1.5,
             gait: GaitConfig::default(),
             hold: HoldConfig::default(),
             imu: ImuErrorConfig::default(),
@@ -722,6 +723,7 @@ impl Holding {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
 
