@@ -188,6 +188,7 @@ pub fn solve<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>>(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
     use nalgebra::DMatrix;

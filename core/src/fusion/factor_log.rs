@@ -219,6 +219,7 @@ pub fn read_factor_log(path: &Path) -> Result<Vec<LogRow>> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
 

@@ -265,6 +265,7 @@ impl BetweenFactor<3> for HeadingStep {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
 

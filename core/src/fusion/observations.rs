@@ -205,6 +205,7 @@ pub fn write_observations(path: &Path, fixes: &[Fix]) -> Result<()> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
 

@@ -164,6 +164,7 @@ pub fn write_estimates(path: &Path, estimates: &[[f64; 2]]) -> Result<()> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
     use crate::fusion::robust::Kernel;

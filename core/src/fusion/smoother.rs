@@ -244,6 +244,12 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
         Ok(())
     }
 
+    /// Heap bytes held by the states and factors (for memory-per-step reports).
+    pub fn memory_bytes(&self) -> usize {
+        self.nodes.capacity() * std::mem::size_of::<Node<D, B>>()
+            + self.unaries.capacity() * std::mem::size_of::<UnaryEntry<U>>()
+    }
+
     /// Current estimate of state `k` (panics on a bad index, like slice indexing).
     pub fn estimate(&self, k: usize) -> SVector<f64, D> {
         self.nodes[k].lin + self.nodes[k].delta
@@ -494,6 +500,7 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
     use crate::fusion::factors::{PositionFix, Translation};

@@ -189,6 +189,7 @@ pub fn rmse(estimate: &[Step], truth: &[[f64; 2]]) -> f64 {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
 
