@@ -208,6 +208,7 @@ pub fn match_steps(detected: &[f64], reference: &[f64], tolerance: f64) -> StepM
     }
 }
 
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 #[cfg(test)]
 mod tests {
     use super::*;

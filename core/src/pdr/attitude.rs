@@ -122,6 +122,7 @@ fn exp_small(rotation: &Vector3<f64>) -> UnitQuaternion<f64> {
     }
 }
 
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -224,6 +224,7 @@ fn positive(name: &str, v: f64) -> Result<()> {
     }
 }
 
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 #[cfg(test)]
 mod tests {
     use super::*;

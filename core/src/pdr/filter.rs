@@ -76,6 +76,7 @@ impl Butterworth4 {
     }
 }
 
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -347,5 +347,6 @@ pub fn run_pdr(config: &PdrConfig, recording: &ImuRecording) -> Result<Vec<Step>
     Ok(steps)
 }
 
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 #[cfg(test)]
 mod tests;

@@ -129,6 +129,7 @@ impl<P: Copy> StepDetector<P> {
     }
 }
 
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -110,6 +110,7 @@ pub fn calibrate_k(steps: &[Step], k_used: f64, segments: &[PathSegment]) -> Res
     })
 }
 
+#[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 #[cfg(test)]
 mod tests {
     use super::*;
