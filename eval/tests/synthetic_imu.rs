@@ -523,5 +523,15 @@ fn pdr_on_the_corridor_walk_counts_steps_within_one_percent_with_humolire_like_d
                 .loop_error
                 .map(|e| format!("{e:.2} m ({:.2} %)", 100.0 * e / d)),
         );
+        real_drifts.push(100.0 * result.stats.rmse / d);
     }
+    // Same order: the mean marker RMSE (% of distance) of the synthetic walks within a factor of
+    // 10 of the real walks'.
+    let (synthetic, _) = mean_sd(&drifts);
+    let (real, _) = mean_sd(&real_drifts);
+    println!("marker RMSE, mean % of distance: synthetic {synthetic:.2} %, humolire {real:.2} %");
+    assert!(
+        (0.1..10.0).contains(&(synthetic / real)),
+        "{synthetic} % vs {real} %"
+    );
 }
