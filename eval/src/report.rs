@@ -143,6 +143,22 @@ fn notes(ev: &Evaluation) -> Vec<String> {
         ev.config.association.name(),
         ev.config.time_offset_s,
     )];
+    if ev.config.align != crate::align::AlignMode::None {
+        for r in &ev.results {
+            let t = &r.ref_from_est;
+            n.push(format!(
+                "`{}`: ref_from_est yaw {:.3} deg, translation ({:.3}, {:.3}, {:.3}) m, scale {:.4}; {} pairs, {} reference points dropped.",
+                r.label,
+                t.yaw_deg(),
+                t.translation.x,
+                t.translation.y,
+                t.translation.z,
+                t.scale,
+                r.stats.n,
+                r.dropped
+            ));
+        }
+    }
     if let Some(l) = ev.loop_note() {
         n.push(format!("Loop error {NOT_A_LOOP}: {l}."));
     } else {
@@ -171,6 +187,7 @@ pub fn table_markdown(ev: &Evaluation) -> String {
     }
     s.push('\n');
     for n in notes(ev) {
+        s.push_str("- ");
         s.push_str(&n);
         s.push('\n');
     }
