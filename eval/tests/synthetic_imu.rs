@@ -21,10 +21,12 @@ use reloc_pdr_eval::synthetic::imu_model::{ImuErrorConfig, STANDARD_GRAVITY};
 use reloc_pdr_eval::synthetic::walk::{simulate_walk, Route, Walk, WalkConfig, Waypoint};
 use reloc_pdr_eval::synthetic::world::WorldDescription;
 
+fn corridor() -> WorldDescription {
+    WorldDescription::builtin("corridor").expect("built-in corridor")
+}
+
 fn corridor_route() -> Route {
-    WorldDescription::builtin("corridor")
-        .expect("built-in corridor")
-        .route
+    corridor().route
 }
 
 fn noise_free() -> WalkConfig {
@@ -284,7 +286,8 @@ fn through_csv(samples: &[ImuSample], dir: &Path) -> imu::ImuRecording {
 
 #[test]
 fn synthetic_gait_is_of_the_same_order_as_the_real_humolire_walk() {
-    let walk = simulate_walk(&WalkConfig::default(), &corridor_route(), 4).unwrap();
+    let world = corridor();
+    let walk = simulate_walk(&world.walk, &world.route, 4).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let synthetic = through_csv(&walk.imu, tmp.path());
     // First long straight bout: from the 5th to the 60th step.
@@ -402,8 +405,8 @@ fn marker_reference(walk: &Walk) -> Reference {
 
 /// Fits Weinberg K on a synthetic straight calibration walk of known length, as a user would
 /// with `reloc-pdr calibrate` on a walk of known path.
-fn calibrated_synthetic_k(dir: &Path) -> f64 {
-    let walk = simulate_walk(&WalkConfig::default(), &straight_route(60.0), 1000).unwrap();
+fn calibrated_synthetic_k(walk_config: &WalkConfig, dir: &Path) -> f64 {
+    let walk = simulate_walk(walk_config, &straight_route(60.0), 1000).unwrap();
     let recording = through_csv(&walk.imu, dir);
     let config = PdrConfig::default();
     let steps = run_pdr(&config, &recording).unwrap();
@@ -452,28 +455,36 @@ fn dense_errors(walk: &Walk, steps: &[Step], result: &EstimateResult) -> Vec<f64
 #[test]
 fn pdr_on_the_corridor_walk_counts_steps_within_one_percent_with_humolire_like_drift() {
     let tmp = tempfile::tempdir().unwrap();
-    let k = calibrated_synthetic_k(tmp.path());
-    let mut config = PdrConfig::default();
-    config.step_length.k = k;
+    let world = corridor();
     let mut drifts = Vec::new();
-    for seed in [1, 2, 3] {
-        let walk = simulate_walk(&WalkConfig::default(), &corridor_route(), seed).unwrap();
-        let recording = through_csv(&walk.imu, tmp.path());
-        let steps = run_pdr(&config, &recording).unwrap();
-        let (truth, detected) = (walk.steps.len(), steps.len());
-        let count_error = (detected as f64 - truth as f64).abs() / truth as f64;
-        let result = evaluate_start(&marker_reference(&walk), estimate_of(&steps, "pdr"));
-        let errors = dense_errors(&walk, &steps, &result);
-        let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
-        let last = steps.last().unwrap();
-        let end = result
-            .ref_from_est
-            .apply(&Vector3::new(last.x, last.y, 0.0));
-        let goal = walk.waypoint_passes.last().unwrap().phone_xy;
-        let final_error = (end.x - goal[0]).hypot(end.y - goal[1]);
-        let d = walk.path_length;
-        println!(
-            "corridor seed {seed}: K {k:.3}, steps true {truth} detected {detected} \
+    // The scenario's own walk (phone upright for forward photos, pitch 60-80°) and the default
+    // holding (reading the screen, pitch 20-40°); K calibrated per walker and holding, as a user
+    // would.
+    for (holding, walk_config) in [
+        ("scenario", &world.walk),
+        ("default", &WalkConfig::default()),
+    ] {
+        let k = calibrated_synthetic_k(walk_config, tmp.path());
+        let mut config = PdrConfig::default();
+        config.step_length.k = k;
+        for seed in [1, 2, 3] {
+            let walk = simulate_walk(walk_config, &world.route, seed).unwrap();
+            let recording = through_csv(&walk.imu, tmp.path());
+            let steps = run_pdr(&config, &recording).unwrap();
+            let (truth, detected) = (walk.steps.len(), steps.len());
+            let count_error = (detected as f64 - truth as f64).abs() / truth as f64;
+            let result = evaluate_start(&marker_reference(&walk), estimate_of(&steps, "pdr"));
+            let errors = dense_errors(&walk, &steps, &result);
+            let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+            let last = steps.last().unwrap();
+            let end = result
+                .ref_from_est
+                .apply(&Vector3::new(last.x, last.y, 0.0));
+            let goal = walk.waypoint_passes.last().unwrap().phone_xy;
+            let final_error = (end.x - goal[0]).hypot(end.y - goal[1]);
+            let d = walk.path_length;
+            println!(
+            "corridor ({holding} holding) seed {seed}: K {k:.3}, steps true {truth} detected {detected} \
              ({:.2} %), {d:.1} m in {:.0} s; marker RMSE {:.2} m ({:.2} %), dense RMSE at steps \
              {rmse:.2} m ({:.2} %), final error {final_error:.2} m ({:.2} %), loop error {:?}",
             100.0 * count_error,
@@ -484,14 +495,15 @@ fn pdr_on_the_corridor_walk_counts_steps_within_one_percent_with_humolire_like_d
             100.0 * final_error / d,
             result.loop_error,
         );
-        assert!(count_error <= 0.01, "step count {detected} vs {truth}");
-        drifts.push(100.0 * result.stats.rmse / d);
-        // Loose drift band: PDR drifts (the IMU errors and gait variation matter), but by a few %
-        // of distance, not tens.
-        assert!(
-            (0.2..5.0).contains(&(100.0 * rmse / d)),
-            "dense RMSE {rmse} m"
-        );
+            assert!(count_error <= 0.01, "step count {detected} vs {truth}");
+            drifts.push(100.0 * result.stats.rmse / d);
+            // Loose drift band: PDR drifts (the IMU errors and gait variation matter), but by a few %
+            // of distance, not tens.
+            assert!(
+                (0.2..5.0).contains(&(100.0 * rmse / d)),
+                "dense RMSE {rmse} m"
+            );
+        }
     }
 
     let Some(cal) = shared_path("data/humolire/user1/weinberg_1f") else {
