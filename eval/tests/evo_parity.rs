@@ -1,10 +1,17 @@
 //! APE parity with evo (PyPI `evo` 1.38.1) on the TUM files of `../shared/data/tum`.
 //!
-//! Expected numbers were computed once with (D = ../shared/data/tum, EST one of
-//! `freiburg1_xyz-rgbdslam.txt`, `freiburg1_xyz-rgbdslam_drift_short.txt`):
+//! Expected numbers were computed once with evo 1.38.1 (`pip install evo` in a venv), D being
+//! the shared folder `data/tum` (here `/work/shared/data/tum`), by exactly these calls:
 //!
 //! ```text
-//! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/$EST -r trans_part [-a] [--project_to_plane xy] --save_results out.zip
+//! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/freiburg1_xyz-rgbdslam.txt -r trans_part --save_results rgbdslam.zip --no_warnings
+//! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/freiburg1_xyz-rgbdslam.txt -r trans_part --project_to_plane xy --save_results rgbdslamproject_to_planexy.zip --no_warnings
+//! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/freiburg1_xyz-rgbdslam.txt -r trans_part -a --save_results rgbdslam-a.zip --no_warnings
+//! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/freiburg1_xyz-rgbdslam.txt -r trans_part -a --project_to_plane xy --save_results rgbdslam-aproject_to_planexy.zip --no_warnings
+//! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/freiburg1_xyz-rgbdslam_drift_short.txt -r trans_part --save_results rgbdslam_drift_short.zip --no_warnings
+//! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/freiburg1_xyz-rgbdslam_drift_short.txt -r trans_part --project_to_plane xy --save_results rgbdslam_drift_shortproject_to_planexy.zip --no_warnings
+//! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/freiburg1_xyz-rgbdslam_drift_short.txt -r trans_part -a --save_results rgbdslam_drift_short-a.zip --no_warnings
+//! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/freiburg1_xyz-rgbdslam_drift_short.txt -r trans_part -a --project_to_plane xy --save_results rgbdslam_drift_short-aproject_to_planexy.zip --no_warnings
 //! ```
 //!
 //! reading `rmse` and `max` from `stats.json` in the zip (full double precision) and the pair
