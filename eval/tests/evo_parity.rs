@@ -12,11 +12,14 @@
 //! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/freiburg1_xyz-rgbdslam_drift_short.txt -r trans_part --project_to_plane xy --save_results rgbdslam_drift_shortproject_to_planexy.zip --no_warnings
 //! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/freiburg1_xyz-rgbdslam_drift_short.txt -r trans_part -a --save_results rgbdslam_drift_short-a.zip --no_warnings
 //! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/freiburg1_xyz-rgbdslam_drift_short.txt -r trans_part -a --project_to_plane xy --save_results rgbdslam_drift_short-aproject_to_planexy.zip --no_warnings
+//! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/freiburg1_xyz-ORB_kf_mono.txt -r trans_part -as --save_results orb-as.zip --no_warnings
+//! evo_ape tum $D/freiburg1_xyz-groundtruth.txt $D/freiburg1_xyz-ORB_kf_mono.txt -r trans_part -as --project_to_plane xy --save_results orb-asproject_to_planexy.zip --no_warnings
 //! ```
 //!
 //! reading `rmse` and `max` from `stats.json` in the zip (full double precision) and the pair
 //! count from `error_array.npy`. evo associates by nearest timestamp within `--t_max_diff` 0.01 s
-//! (`--association nearest`), `-a` is the 3-D SE(3) Umeyama fit (`se3`), and
+//! (`--association nearest`), `-a` is the 3-D SE(3) Umeyama fit (`se3`), `-as` the Sim(3) fit
+//! (`sim3`, for the arbitrary-scale monocular ORB-SLAM keyframes), and
 //! `--project_to_plane xy` projects after alignment (horizontal errors).
 
 use reloc_pdr_core::shared_data::shared_path;
@@ -38,7 +41,7 @@ struct Case {
     max: f64,
 }
 
-const CASES: [Case; 8] = [
+const CASES: [Case; 10] = [
     // evo_ape tum GT freiburg1_xyz-rgbdslam.txt -r trans_part
     Case {
         estimate: "freiburg1_xyz-rgbdslam.txt",
@@ -110,6 +113,24 @@ const CASES: [Case; 8] = [
         n: 40,
         rmse: 0.006824751937951207,
         max: 0.012964312914579532,
+    },
+    // evo_ape tum GT freiburg1_xyz-ORB_kf_mono.txt -r trans_part -as
+    Case {
+        estimate: "freiburg1_xyz-ORB_kf_mono.txt",
+        align: AlignMode::Sim3,
+        errors: ErrorDims::Full3d,
+        n: 32,
+        rmse: 0.00975458189868511,
+        max: 0.027924001734076016,
+    },
+    // ... -as --project_to_plane xy
+    Case {
+        estimate: "freiburg1_xyz-ORB_kf_mono.txt",
+        align: AlignMode::Sim3,
+        errors: ErrorDims::Horizontal,
+        n: 32,
+        rmse: 0.008983337477452962,
+        max: 0.026758704025704724,
     },
 ];
 
