@@ -196,6 +196,42 @@ impl FusionConfig {
     }
 }
 
+/// Name of the fusion table in the TOML config.
+pub const FUSION_SECTION: &str = "fusion";
+
+/// Splits a TOML config into its `[fusion]` section (defaults when absent, validated) and the
+/// rest of the document (the PDR config), so that one file configures the whole pipeline.
+///
+/// # Errors
+/// [`Error::Config`] for invalid TOML or an invalid fusion section.
+pub fn split_fusion_section(text: &str) -> Result<(FusionConfig, String)> {
+    let mut table: toml::Table = text
+        .parse()
+        .map_err(|e| Error::Config(format!("invalid TOML: {e}")))?;
+    let config = match table.remove(FUSION_SECTION) {
+        Some(v) => v
+            .try_into::<FusionConfig>()
+            .map_err(|e| Error::Config(format!("invalid [fusion] section: {e}")))?,
+        None => FusionConfig::default(),
+    };
+    config.validate()?;
+    let rest = toml::to_string(&table).map_err(|e| Error::Config(e.to_string()))?;
+    Ok((config, rest))
+}
+
+/// The fusion config as a TOML `[fusion]` section.
+///
+/// # Errors
+/// [`Error::Config`] if serialisation fails.
+pub fn fusion_section_toml(config: &FusionConfig) -> Result<String> {
+    let mut table = toml::Table::new();
+    table.insert(
+        FUSION_SECTION.into(),
+        toml::Value::try_from(config).map_err(|e| Error::Config(e.to_string()))?,
+    );
+    toml::to_string(&table).map_err(|e| Error::Config(e.to_string()))
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
@@ -235,5 +271,22 @@ mod tests {
         let back: FusionConfig = toml::from_str(&text).unwrap();
         assert_eq!(back, FusionConfig::default());
         assert!(toml::from_str::<FusionConfig>("bogus = 1").is_err());
+    }
+
+    #[test]
+    fn fusion_section_splits_from_the_pdr_config() {
+        let text = "[step_length]\nk = 0.5\n\n[fusion]\nmodel = \"paper\"\nkernel_c = 3.0\n";
+        let (f, rest) = split_fusion_section(text).unwrap();
+        assert_eq!(f.model, FusionModel::Paper);
+        assert_eq!(f.kernel_c, 3.0);
+        assert!(
+            rest.contains("k = 0.5") && !rest.contains("fusion"),
+            "{rest}"
+        );
+        let (d, _) = split_fusion_section("").unwrap();
+        assert_eq!(d, FusionConfig::default());
+        assert!(split_fusion_section("[fusion]\nfix_sigma_m = -1\n").is_err());
+        let printed = fusion_section_toml(&f).unwrap();
+        assert_eq!(split_fusion_section(&printed).unwrap().0, f);
     }
 }

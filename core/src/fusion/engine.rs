@@ -124,10 +124,14 @@ impl Fusion {
     }
 }
 
-/// Fusion in its own thread.
+/// Fusion in its own thread, optionally holding the time-sorted fixes of an observations file
+/// and sending each just before the first step later than it (so the fusion sees events in time
+/// order, as live).
 pub struct FusionThread {
     sender: Sender<Event>,
     handle: JoinHandle<Result<FusionOutput>>,
+    fixes: Vec<Fix>,
+    next_fix: usize,
 }
 
 impl FusionThread {
@@ -147,7 +151,41 @@ impl FusionThread {
                 fusion.finish()
             })
             .map_err(|e| Error::io("<fusion thread>", e))?;
-        Ok(FusionThread { sender, handle })
+        Ok(FusionThread {
+            sender,
+            handle,
+            fixes: Vec::new(),
+            next_fix: 0,
+        })
+    }
+
+    /// Starts the fusion thread with the fixes of a file, sent by [`FusionThread::send_step`] in
+    /// time order with the steps.
+    ///
+    /// # Errors
+    /// As [`Fusion::new`].
+    pub fn spawn_with_fixes(
+        config: &FusionConfig,
+        methods: &[Method],
+        record_log: bool,
+        mut fixes: Vec<Fix>,
+    ) -> Result<Self> {
+        fixes.sort_by(|a, b| a.t.total_cmp(&b.t));
+        let mut thread = Self::spawn(config, methods, record_log)?;
+        thread.fixes = fixes;
+        Ok(thread)
+    }
+
+    /// Sends the held fixes not later than `step`, then `step`, without waiting. Returns false
+    /// when the fusion thread has stopped.
+    pub fn send_step(&mut self, step: Step) -> bool {
+        while self.next_fix < self.fixes.len() && self.fixes[self.next_fix].t <= step.t {
+            if !self.send(Event::Fix(self.fixes[self.next_fix])) {
+                return false;
+            }
+            self.next_fix += 1;
+        }
+        self.send(Event::Step(step))
     }
 
     /// Sends an event without waiting (the channel is unbounded). Returns false when the
@@ -161,6 +199,11 @@ impl FusionThread {
     /// # Errors
     /// The fusion's error, or a panic of the fusion thread reported as an error.
     pub fn finish(self) -> Result<FusionOutput> {
+        for f in &self.fixes[self.next_fix..] {
+            if self.sender.send(Event::Fix(*f)).is_err() {
+                break;
+            }
+        }
         drop(self.sender);
         self.handle
             .join()
@@ -168,8 +211,7 @@ impl FusionThread {
     }
 }
 
-/// Runs the fusion thread over a step stream and time-sorted fixes: each fix is sent just
-/// before the first step later than it, so the fusion sees events in time order, as live.
+/// Runs the fusion thread over a step stream and fixes (see [`FusionThread::send_step`]).
 ///
 /// # Errors
 /// As [`Fusion::finish`].
@@ -180,21 +222,9 @@ pub fn run(
     methods: &[Method],
     record_log: bool,
 ) -> Result<FusionOutput> {
-    let thread = FusionThread::spawn(config, methods, record_log)?;
-    let mut next_fix = 0;
+    let mut thread = FusionThread::spawn_with_fixes(config, methods, record_log, fixes.to_vec())?;
     for step in steps {
-        while next_fix < fixes.len() && fixes[next_fix].t <= step.t {
-            if !thread.send(Event::Fix(fixes[next_fix])) {
-                return thread.finish();
-            }
-            next_fix += 1;
-        }
-        if !thread.send(Event::Step(step)) {
-            return thread.finish();
-        }
-    }
-    for f in &fixes[next_fix..] {
-        if !thread.send(Event::Fix(*f)) {
+        if !thread.send_step(step) {
             break;
         }
     }

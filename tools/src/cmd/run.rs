@@ -5,11 +5,23 @@
 //! otherwise), write one trajectory CSV row per step to `--out` and optionally the TUM file of
 //! `--tum`, and print a summary line to stderr. `--print-config` prints the effective config as
 //! TOML and exits.
+//!
+//! Fusion part (`--observations OBS.csv`): PDR streams each step, as it is detected, into the
+//! fusion thread of `reloc_pdr_core::fusion` together with the relocalization fixes of the file
+//! (in time order); `--method pdr|dw|ours|all` selects the output (`ours` = the graph of
+//! `--fusion paper|heading`, default from the config's `[fusion]` section), `--out` gets the
+//! smoothed trajectory (with `all`: a folder with `pdr.csv`, `dw.csv`, `ours-paper.csv`,
+//! `ours-heading.csv`), `--realtime-out` what a live user saw, `--factor-log` the paper graph's
+//! factor log. The `[fusion]` section of `--config` holds the fusion tunables
+//! (`--print-config --fusion M` prints it too).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
+use reloc_pdr_core::fusion::config::{fusion_section_toml, split_fusion_section};
+use reloc_pdr_core::fusion::factor_log::write_factor_log;
+use reloc_pdr_core::fusion::{read_observations, FusionConfig, FusionModel, FusionThread, Method};
 use reloc_pdr_core::imu::{self, ImuFormat, ImuRecording};
 use reloc_pdr_core::pdr::{Pdr, PdrConfig};
 use reloc_pdr_core::trajectory::{steps_to_tum, write_trajectory_csv, write_tum};
@@ -50,6 +62,34 @@ pub struct Args {
     /// Also write the trajectory in TUM format (`t tx ty tz qx qy qz qw`, z = 0, yaw = heading).
     #[arg(long, value_name = "PATH")]
     pub tum: Option<PathBuf>,
+    /// Relocalization fixes (CSV `t,x,y,z,qw,qx,qy,qz,inliers`): enables fusion.
+    #[arg(long, value_name = "OBS.csv")]
+    pub observations: Option<PathBuf>,
+    /// Graph model of `--method ours` (default: the config's `[fusion] model`).
+    #[arg(long, value_name = "paper|heading")]
+    pub fusion: Option<FusionModel>,
+    /// Output method with --observations; `all` makes --out (and --realtime-out) folders.
+    #[arg(long, value_enum, default_value_t = MethodArg::Ours)]
+    pub method: MethodArg,
+    /// What a live user saw: the newest state right after each update (trajectory CSV).
+    #[arg(long, value_name = "PATH")]
+    pub realtime_out: Option<PathBuf>,
+    /// Every factor and update of the paper graph (CSV `kind,i,j,z0,z1,s0,s1,robust,c`).
+    #[arg(long, value_name = "PATH")]
+    pub factor_log: Option<PathBuf>,
+}
+
+/// `--method`: which trajectory fusion writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MethodArg {
+    /// PDR placed in the map by the first reliable fix.
+    Pdr,
+    /// DW-PDR/vision (dynamic weighting).
+    Dw,
+    /// The factor graph of `--fusion`.
+    Ours,
+    /// All four: pdr, dw, ours-paper, ours-heading.
+    All,
 }
 
 /// Runs the subcommand.
@@ -57,11 +97,31 @@ pub fn execute(args: Args) -> Result<()> {
     let config = load_config(args.config.as_deref())?;
     if args.print_config {
         print!("{}", config.to_toml()?);
+        if let Some(model) = args.fusion {
+            let fusion = FusionConfig {
+                model,
+                ..load_fusion_config(args.config.as_deref())?
+            };
+            print!("\n{}", fusion_section_toml(&fusion)?);
+        }
         return Ok(());
     }
     let (Some(imu_path), Some(out)) = (args.imu.as_deref(), args.out.as_deref()) else {
         bail!("--imu and --out are required (unless --print-config)");
     };
+    if let Some(observations) = args.observations.as_deref() {
+        return run_fusion(&args, &config, imu_path, observations, out);
+    }
+    for (flag, given) in [
+        ("--fusion", args.fusion.is_some()),
+        ("--method", args.method != MethodArg::Ours),
+        ("--realtime-out", args.realtime_out.is_some()),
+        ("--factor-log", args.factor_log.is_some()),
+    ] {
+        if given {
+            bail!("{flag} needs --observations");
+        }
+    }
     check_input_exists(imu_path, "--imu")?;
     let mut outputs = vec![("--out", out)];
     outputs.extend(args.tum.as_deref().map(|t| ("--tum", t)));
@@ -90,7 +150,12 @@ pub fn load_config(path: Option<&Path>) -> Result<PdrConfig> {
     match path {
         Some(p) => {
             check_input_exists(p, "--config")?;
-            PdrConfig::load(p).with_context(|| format!("invalid PDR config {}", p.display()))
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            let (_, pdr_text) = split_fusion_section(&text)
+                .with_context(|| format!("invalid config {}", p.display()))?;
+            PdrConfig::from_toml(&pdr_text)
+                .with_context(|| format!("invalid PDR config {}", p.display()))
         }
         None => Ok(PdrConfig::default()),
     }
@@ -198,4 +263,138 @@ fn summary(recording: &ImuRecording, steps: &[Step], out: &Path) -> String {
         recording.source.display(),
         out.display()
     )
+}
+
+/// The `[fusion]` section of the config file, or the defaults.
+///
+/// # Errors
+/// When the file cannot be read or the section is invalid.
+pub fn load_fusion_config(path: Option<&Path>) -> Result<FusionConfig> {
+    match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            let (fusion, _) = split_fusion_section(&text)
+                .with_context(|| format!("invalid [fusion] section in {}", p.display()))?;
+            Ok(fusion)
+        }
+        None => Ok(FusionConfig::default()),
+    }
+}
+
+/// PDR streamed into the fusion thread with the fixes of `observations`; writes the outputs.
+fn run_fusion(
+    args: &Args,
+    config: &PdrConfig,
+    imu_path: &Path,
+    observations: &Path,
+    out: &Path,
+) -> Result<()> {
+    check_input_exists(observations, "--observations")?;
+    let mut fusion = load_fusion_config(args.config.as_deref())?;
+    if let Some(model) = args.fusion {
+        fusion.model = model;
+    }
+    let ours = match fusion.model {
+        FusionModel::Paper => Method::Paper,
+        FusionModel::Heading => Method::Heading,
+    };
+    let methods = match args.method {
+        MethodArg::Pdr => vec![Method::Pdr],
+        MethodArg::Dw => vec![Method::Dw],
+        MethodArg::Ours => vec![ours],
+        MethodArg::All => vec![Method::Pdr, Method::Dw, Method::Paper, Method::Heading],
+    };
+    let all = args.method == MethodArg::All;
+    if args.factor_log.is_some() && !methods.contains(&Method::Paper) {
+        bail!("--factor-log records the paper graph: use --fusion paper or --method all");
+    }
+    if all && args.tum.is_some() {
+        bail!("--tum takes one trajectory: use it with a single --method");
+    }
+    let inputs = [("--imu", imu_path), ("--observations", observations)];
+    let mut files: Vec<(&str, &Path)> = Vec::new();
+    if !all {
+        files.push(("--out", out));
+        files.extend(args.realtime_out.as_deref().map(|p| ("--realtime-out", p)));
+    }
+    files.extend(args.tum.as_deref().map(|p| ("--tum", p)));
+    files.extend(args.factor_log.as_deref().map(|p| ("--factor-log", p)));
+    check_outputs(&inputs, &files)?;
+    config
+        .validate_for_rate(args.rate)
+        .context("--rate does not suit the PDR config")?;
+
+    let obs = read_observations(observations)
+        .with_context(|| format!("cannot read the observations {}", observations.display()))?;
+    let recording = load_recording(imu_path, args.imu_format, args.rate)?;
+    let mut pdr = Pdr::new(*config, recording.rate_hz, recording.has_gyro)
+        .context("the PDR config does not suit this recording")?;
+    let mut thread =
+        FusionThread::spawn_with_fixes(&fusion, &methods, args.factor_log.is_some(), obs.fixes)?;
+    // A stopped fusion thread (send_step false) reports its error from finish().
+    for sample in &recording.samples {
+        if let Some(step) = pdr.push(sample) {
+            thread.send_step(step);
+        }
+    }
+    for step in pdr.finish() {
+        thread.send_step(step);
+    }
+    let output = thread.finish().context("fusion failed")?;
+
+    for m in &output.methods {
+        let (smoothed, realtime) = if all {
+            let name = format!("{}.csv", m.method.label());
+            (
+                out.join(&name),
+                args.realtime_out.as_ref().map(|d| d.join(&name)),
+            )
+        } else {
+            (out.to_path_buf(), args.realtime_out.clone())
+        };
+        write_trajectory_csv(&smoothed, &m.smoothed)
+            .with_context(|| format!("cannot write {}", smoothed.display()))?;
+        if let Some(rt) = realtime {
+            write_trajectory_csv(&rt, &m.realtime)
+                .with_context(|| format!("cannot write {}", rt.display()))?;
+        }
+        if let (Some(tum), false) = (&args.tum, all) {
+            write_tum(tum, &steps_to_tum(&m.smoothed))
+                .with_context(|| format!("cannot write the TUM trajectory {}", tum.display()))?;
+        }
+        let mut micros = m.update_micros.clone();
+        micros.sort_by(f64::total_cmp);
+        let median = micros.get(micros.len() / 2).copied().unwrap_or(0.0);
+        eprintln!(
+            "fuse {}: {} states, {} fixes used, {} rejected by the kernel, median update {median:.1} us -> {}",
+            m.method.label(),
+            m.smoothed.len(),
+            m.fixes_used,
+            m.fixes_rejected,
+            smoothed.display()
+        );
+    }
+    if let (Some(path), Some(rows)) = (&args.factor_log, &output.factor_log) {
+        write_factor_log(path, rows)
+            .with_context(|| format!("cannot write the factor log {}", path.display()))?;
+    }
+    let c = output.summary.fixes;
+    eprintln!(
+        "run: {} steps; observations {}: {} rows dropped as unusable, {} fixes read, {} unreliable \
+         (inliers <= {}), {} attached, dropped: {} before the first step, {} after the last, \
+         {} far from any step, {} before the map frame",
+        output.summary.steps,
+        observations.display(),
+        obs.dropped.len(),
+        c.received,
+        c.unreliable,
+        fusion.min_inliers,
+        c.attached,
+        c.before_first_step,
+        c.after_last_step,
+        c.far_from_steps,
+        output.summary.before_map_frame
+    );
+    Ok(())
 }
