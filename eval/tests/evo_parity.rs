@@ -172,3 +172,30 @@ fn ape_matches_evo() {
         );
     }
 }
+
+/// UTM-sized coordinates (x ~ 4.6e5, y ~ 5.4e6 m): aligning the trajectory onto itself moved by
+/// 1 km and rotated by 30 degrees about z must give ~0 error (centring keeps the precision).
+#[test]
+fn georeferenced_self_alignment_keeps_precision() {
+    let Some(path) = shared_path("data/tum/georeferenced.tum") else {
+        return;
+    };
+    let reference = load_reference(&path, None).unwrap();
+    let mut estimate = load_estimate(&path, None).unwrap();
+    let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+    for p in &mut estimate.points {
+        let q = p.position;
+        p.position = nalgebra::Vector3::new(c * q.x - s * q.y + 1000.0, s * q.x + c * q.y, q.z);
+    }
+    for align in [AlignMode::Se3, AlignMode::Se2] {
+        let cfg = EvalConfig {
+            align,
+            association: Association::Nearest,
+            ..EvalConfig::default()
+        };
+        let ev = evaluate(&reference, &[estimate.clone()], &cfg).unwrap();
+        let s = ev.results[0].stats;
+        assert_eq!(s.n, 1000);
+        assert!(s.max < 1e-6, "{align:?}: max {}", s.max);
+    }
+}
