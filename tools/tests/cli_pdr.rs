@@ -212,3 +212,32 @@ fn humolire_walk_runs_and_calibration_reproduces_the_known_length() {
         .iter()
         .all(|st| st.heading.is_finite() && st.step_length > 0.2));
 }
+
+#[test]
+fn recording_without_gyro_warns_and_keeps_heading_zero() {
+    // Oxford layout: header-less `timestamp_ns,accx,accy,accz,steps_app,steps_groundtruth,
+    // steps_hw`, 100 Hz, accelerometer only.
+    let dir = tempfile::tempdir().unwrap();
+    let imu = dir.path().join("oxford.csv");
+    let mut text = String::new();
+    for i in 0..(20.0 * RATE) as usize {
+        let t = i as f64 / RATE;
+        let az = 9.81 + 2.5 * (TAU * CADENCE * t).sin();
+        text += &format!(
+            "{},0.1,0.2,{az},0,0,0\n",
+            1_000_000_000_000u64 + i as u64 * 10_000_000
+        );
+    }
+    std::fs::write(&imu, text).unwrap();
+    let out = dir.path().join("traj.csv");
+    let output = reloc_pdr(&["run", "--imu", s(&imu), "--out", s(&out)]);
+    ok(&output);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("no gyroscope") && stderr.contains("heading"),
+        "{stderr}"
+    );
+    let steps = read_trajectory_csv(&out).unwrap();
+    assert_eq!(steps.len(), 36);
+    assert!(steps.iter().all(|st| st.heading == 0.0 && st.y == 0.0));
+}

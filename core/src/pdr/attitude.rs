@@ -10,17 +10,17 @@
 //! varies linearly in time about a fixed axis.
 //!
 //! Heading: with the phone held in front, screen up, the walking direction is the phone's +y
-//! axis projected on the horizontal plane. The projection of +y alone degenerates when the phone
-//! is pitched up towards vertical (portrait, screen facing the walker), where the walking
-//! direction is −z instead. The forward vector used is therefore `y − z` (body), whose
-//! horizontal projection is `(cos θ + sin θ)·forward` for a pitch θ of the top edge above the
-//! horizontal: never degenerate for θ in (−45°, 135°), and equal to the +y direction for a flat
-//! phone. Heading = `atan2(f_y, f_x)` of its world projection, radians CCW from world +x.
+//! axis projected on the horizontal plane. That projection degenerates when the phone is
+//! pitched up towards vertical (portrait, screen facing the walker), and it swings with the
+//! pitch sway of walking. The heading used is instead the horizontal direction perpendicular
+//! to the phone's x axis (its right edge): `forward = up × x_world`, i.e. `heading = yaw of
+//! body x + 90°` (the ZYX yaw of the attitude, up to that constant). For a flat phone it is
+//! exactly the +y projection; it does not change with pitch (rotation about body x) at all,
+//! nor, for a flat phone, with roll; it degenerates only when the x axis is vertical (phone
+//! held in landscape). Radians CCW from world +x.
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-/// Phone axis (body frame) whose horizontal projection is the walking direction: `y − z`.
-const BODY_FORWARD: [f64; 3] = [0.0, 1.0, -1.0];
 
 /// The attitude `world_from_body` that maps the measured specific force at rest (pointing up,
 /// body frame) onto world +z, with the yaw chosen so that [`heading_of`] is 0.
@@ -39,12 +39,16 @@ pub fn initial_attitude(gravity_body: &Vector3<f64>) -> UnitQuaternion<f64> {
     yaw * tilt
 }
 
-/// Walking heading of an attitude: yaw of the phone's forward vector (see module docs),
-/// radians CCW from world +x, in (−π, π].
+/// Walking heading of an attitude: the horizontal direction perpendicular to the phone's
+/// x axis (see module docs), radians CCW from world +x, in (−π, π].
 #[inline]
 pub fn heading_of(world_from_body: &UnitQuaternion<f64>) -> f64 {
-    let f = world_from_body * Vector3::from(BODY_FORWARD);
-    f.y.atan2(f.x)
+    // Body x in the world (first column of the rotation matrix); forward = up × x.
+    let q = world_from_body.quaternion();
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    let right_x = 1.0 - 2.0 * (y * y + z * z);
+    let right_y = 2.0 * (x * y + w * z);
+    right_x.atan2(-right_y)
 }
 
 /// Acceleration projected on the world vertical (z up), m/s², including gravity.
@@ -196,6 +200,17 @@ mod tests {
                     heading_of(&q)
                 );
             }
+        }
+    }
+
+    #[test]
+    fn heading_of_a_flat_phone_ignores_roll() {
+        // Roll (about body y, the walking direction of a flat phone) does not turn the heading.
+        for roll_deg in [-20.0, 5.0, 30.0] {
+            let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.4)
+                * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), f64::to_radians(roll_deg));
+            let d = heading_of(&q) - (0.4 + std::f64::consts::FRAC_PI_2);
+            assert!(d.sin().hypot(1.0 - d.cos()) < 1e-9, "roll {roll_deg}");
         }
     }
 
