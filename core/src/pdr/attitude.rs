@@ -21,7 +21,6 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-
 /// The attitude `world_from_body` that maps the measured specific force at rest (pointing up,
 /// body frame) onto world +z, with the yaw chosen so that [`heading_of`] is 0.
 /// A zero vector gives the identity.
