@@ -53,6 +53,8 @@ use serde::{Deserialize, Serialize};
 
 use reloc_pdr_core::{Error, Result};
 
+use super::curves::{smootherstep, C2Curve};
+
 /// Parameters of the gait model (see the module docs for the model).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -225,60 +227,6 @@ const SECONDS_PER_MINUTE: f64 = 60.0;
 const MAX_FORWARD_COUPLING: f64 = 0.5;
 /// Shortest walking bout (between stops), metres: at least a few steps.
 pub const MIN_BOUT_M: f64 = 1.5;
-
-/// A C² curve through knots: piecewise quintic Hermite with given slopes and zero second
-/// derivatives at the knots, constant outside the knot range.
-#[derive(Debug, Clone)]
-pub(crate) struct C2Curve {
-    t: Vec<f64>,
-    y: Vec<f64>,
-    m: Vec<f64>,
-}
-
-impl C2Curve {
-    /// Knots `(t, y)` with slopes from central secants, zero slope at both ends.
-    fn with_secant_slopes(t: Vec<f64>, y: Vec<f64>) -> Self {
-        let n = t.len();
-        let mut m = vec![0.0; n];
-        for i in 1..n.saturating_sub(1) {
-            m[i] = (y[i + 1] - y[i - 1]) / (t[i + 1] - t[i - 1]);
-        }
-        Self { t, y, m }
-    }
-
-    /// Knots `(t, y)` with zero slopes everywhere (a smoothed staircase).
-    fn flat(t: Vec<f64>, y: Vec<f64>) -> Self {
-        let m = vec![0.0; t.len()];
-        Self { t, y, m }
-    }
-
-    /// Value at time `t`.
-    pub(crate) fn eval(&self, t: f64) -> f64 {
-        let n = self.t.len();
-        if t <= self.t[0] {
-            return self.y[0];
-        }
-        if t >= self.t[n - 1] {
-            return self.y[n - 1];
-        }
-        let i = self.t.partition_point(|&k| k <= t) - 1;
-        let h = self.t[i + 1] - self.t[i];
-        let u = (t - self.t[i]) / h;
-        let (u2, u3) = (u * u, u * u * u);
-        let (u4, u5) = (u3 * u, u3 * u2);
-        let h0 = 1.0 - 10.0 * u3 + 15.0 * u4 - 6.0 * u5;
-        let h1 = u - 6.0 * u3 + 8.0 * u4 - 3.0 * u5;
-        let h4 = -4.0 * u3 + 7.0 * u4 - 3.0 * u5;
-        let h5 = 10.0 * u3 - 15.0 * u4 + 6.0 * u5;
-        self.y[i] * h0 + h * self.m[i] * h1 + h * self.m[i + 1] * h4 + self.y[i + 1] * h5
-    }
-}
-
-/// Quintic smootherstep on [0, 1] (C², 0 -> 1), clamped outside.
-pub(crate) fn smootherstep(x: f64) -> f64 {
-    let x = x.clamp(0.0, 1.0);
-    x * x * x * (x * (6.0 * x - 15.0) + 10.0)
-}
 
 /// One step of the plan: its heel-strike time and the path length covered since the previous
 /// heel strike (or since the start of the bout).
@@ -595,19 +543,6 @@ mod tests {
             .add_bout(&config, &request, &mut cadence, &mut rng)
             .unwrap();
         (gait, steps, t_end)
-    }
-
-    #[test]
-    fn c2_curve_interpolates_knots_and_is_flat_outside() {
-        let c = C2Curve::with_secant_slopes(vec![0.0, 1.0, 3.0], vec![0.0, 2.0, 3.0]);
-        assert!((c.eval(1.0) - 2.0).abs() < 1e-12);
-        assert!((c.eval(3.0) - 3.0).abs() < 1e-12);
-        assert_eq!(c.eval(-1.0), 0.0);
-        assert_eq!(c.eval(5.0), 3.0);
-        // Slope at the interior knot is the central secant (3 - 0) / 3 = 1.
-        let h = 1e-6;
-        let slope = (c.eval(1.0 + h) - c.eval(1.0 - h)) / (2.0 * h);
-        assert!((slope - 1.0).abs() < 1e-6, "{slope}");
     }
 
     #[test]

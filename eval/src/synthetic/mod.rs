@@ -5,9 +5,12 @@
 //! Frames: the world frame is right-handed, z up, metres. Poses are named `world_from_phone`,
 //! `world_from_cam`; the camera frame is OpenCV/COLMAP's (x right, y down, z forward).
 
+mod curves;
 pub mod gait;
+pub mod holding;
 pub mod imu_model;
 pub mod walk;
+mod walk_path;
 
 pub mod build;
 pub mod camera;
