@@ -19,7 +19,7 @@ use reloc_pdr_eval::evaluate::{evaluate, EstimateResult, EvalConfig};
 use reloc_pdr_eval::reference::{read_humolire, RefPoint, Reference, ReferenceFormat};
 use reloc_pdr_eval::synthetic::imu_model::{ImuErrorConfig, STANDARD_GRAVITY};
 use reloc_pdr_eval::synthetic::walk::{simulate_walk, Route, Walk, WalkConfig, Waypoint};
-use reloc_pdr_eval::synthetic::world::WorldDescription;
+use reloc_pdr_eval::synthetic::world::{WorldDescription, BUILTIN_SCENARIOS};
 
 fn corridor() -> WorldDescription {
     WorldDescription::builtin("corridor").expect("built-in corridor")
@@ -211,6 +211,29 @@ fn step_lengths_add_up_to_the_walked_path() {
     let end = walk.waypoint_passes.last().unwrap();
     let last = route.waypoints.last().unwrap();
     assert!((end.path_xy[0] - last.x).hypot(end.path_xy[1] - last.y) < 1e-6);
+}
+
+#[test]
+fn every_built_in_scenario_walk_simulates() {
+    for name in BUILTIN_SCENARIOS {
+        let world = WorldDescription::builtin(name).unwrap();
+        let start = std::time::Instant::now();
+        let walk = simulate_walk(&world.walk, &world.route, 1).unwrap();
+        let total: f64 = walk.steps.iter().map(|s| s.length).sum();
+        assert!((total - walk.path_length).abs() < 1e-9, "{name}");
+        assert!(
+            walk.imu.len() == walk.poses.len() && walk.imu.len() > 1000,
+            "{name}"
+        );
+        println!(
+            "{name}: {:.1} m walked ({:.1} m route), {} steps, {:.1} s, simulated in {:.2} s",
+            walk.path_length,
+            world.route.length(),
+            walk.steps.len(),
+            walk.duration_s,
+            start.elapsed().as_secs_f64()
+        );
+    }
 }
 
 #[test]
