@@ -2,11 +2,15 @@
 //! (`p_ref = s · R · p_est + t`) chosen by [`AlignMode`].
 //!
 //! - `none`: identity (the estimate is already in the reference frame).
-//! - `start`: for PDR in its own frame. Anchor time `t_a = max(first reference time, first
-//!   estimate time)`; the estimate at `t_a` is moved onto the reference at `t_a` (both
-//!   interpolated linearly in time), then rotated about z so that its displacement from `t_a` to
-//!   the first reference point at least [`MIN_HEADING_SEGMENT_M`] away from the anchor points
-//!   along the reference's displacement over the same interval (the first reference segment).
+//! - `start`: for PDR in its own frame. Against a marker reference, an estimate with an origin
+//!   (a trajectory CSV: the position before its first step) has its origin moved onto the first
+//!   reference point (the walk starts where the reference starts; anchor time `t_a` = first
+//!   reference time). Otherwise (dense TUM reference, or no origin) the estimate's position at
+//!   `t_a = max(first reference time, first estimate time)` is moved onto the reference at `t_a`
+//!   (both interpolated linearly in time). It is then rotated about z so that its displacement
+//!   from the anchor to the time of the first reference point at least
+//!   [`MIN_HEADING_SEGMENT_M`] away from the anchor points along the reference's displacement
+//!   over the same interval (the first reference segment).
 //! - `se2` / `sim2`: least-squares rigid / similarity fit over all associated pairs in the
 //!   horizontal plane (Umeyama 1991), as evo's `-a` / `-as` restricted to 2-D; z is untouched.
 //! - `se3` / `sim3`: the same in 3-D, exactly evo's `-a` / `-as` (for TUM references).

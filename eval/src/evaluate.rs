@@ -210,7 +210,9 @@ fn evaluate_one(
         &assoc.pairs,
         &reference.points,
         &shifted,
-        estimate.origin,
+        // A dense reference is interpolated at the estimate's first time instead: it may have
+        // started long before the walk.
+        estimate.origin.filter(|_| !reference.format.is_dense()),
     )
     .map_err(|message| EvalError::Alignment {
         label: estimate.label.clone(),
@@ -401,5 +403,43 @@ mod tests {
             evaluate(&square_reference(), &[walk(0.0)], &cfg),
             Err(EvalError::Config(_))
         ));
+    }
+
+    #[test]
+    fn start_on_a_dense_reference_anchors_at_the_estimate_start() {
+        // The reference (10 Hz) stands still at (-50, 0) for 100 s, then walks the square;
+        // the estimate (with an origin) walks the square from t = 100 in its own frame.
+        let mut points: Vec<RefPoint> = (0..1000)
+            .map(|k| RefPoint {
+                t: k as f64 * 0.1,
+                x: -50.0,
+                y: 0.0,
+                z: Some(0.0),
+                id: None,
+            })
+            .collect();
+        for e in walk(0.0).points {
+            points.push(RefPoint {
+                t: 100.0 + e.t,
+                x: e.position.x,
+                y: e.position.y,
+                z: Some(0.0),
+                id: None,
+            });
+        }
+        let r = Reference::new("lidar.tum".into(), ReferenceFormat::Tum, points, vec![]).unwrap();
+        let mut est = walk(0.0);
+        for p in &mut est.points {
+            p.t += 100.0;
+            p.position = Vector3::new(-p.position.y, p.position.x, 0.0);
+        }
+        est.origin = Some(Vector3::zeros());
+        let cfg = EvalConfig {
+            align: AlignMode::Start,
+            ..EvalConfig::default()
+        };
+        let res = &evaluate(&r, &[est], &cfg).unwrap().results[0];
+        assert!(res.stats.max < 1e-9, "{}", res.stats.max);
+        assert!((res.ref_from_est.yaw_deg() + 90.0).abs() < 1e-9);
     }
 }
