@@ -13,7 +13,6 @@ use reloc_pdr_core::fusion::factors::{HeadingStep, HeadingUnary, PositionFix, Ya
 use reloc_pdr_core::fusion::methods::HeadingSmoother;
 use reloc_pdr_core::fusion::replay::replay_into;
 use reloc_pdr_core::fusion::robust::Kernel;
-use reloc_pdr_core::fusion::smoother::SmootherConfig;
 use reloc_pdr_core::fusion::synthetic::{generate, SyntheticConfig};
 use reloc_pdr_core::fusion::{run, FusionConfig, Method};
 
@@ -85,7 +84,7 @@ fn heading_smoother(outliers: f64, seed: u64) -> HeadingSmoother {
     let first = stream.fixes[0];
     let yaw0 = first.camera_yaw.unwrap();
     let theta = yaw0 - stream.steps[0].heading;
-    let mut s = HeadingSmoother::new(SmootherConfig::default()).unwrap();
+    let mut s = HeadingSmoother::new(cfg.smoother).unwrap();
     s.push_first(SVector::<f64, 3>::new(first.x, first.y, 0.0))
         .unwrap();
     let sigma = cfg.fix_sigma(first.inliers);

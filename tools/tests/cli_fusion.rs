@@ -7,8 +7,14 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use reloc_pdr_core::fusion::factor_log::write_factor_log;
+use reloc_pdr_core::fusion::observations::write_observations;
 use reloc_pdr_core::fusion::synthetic::{generate, SyntheticConfig};
+use reloc_pdr_core::fusion::Fix;
 use reloc_pdr_core::fusion::{run, FusionConfig, Method};
+use reloc_pdr_core::shared_data::shared_path;
+use reloc_pdr_core::trajectory::read_trajectory_csv;
+use reloc_pdr_core::Step;
+use reloc_pdr_eval::reference::read_humolire;
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_reloc-pdr"))
@@ -187,4 +193,127 @@ fn gtsam_isam2_agrees_within_a_millimetre() {
         assert_eq!(ours_stats["n_factors"], gtsam_stats["n_factors"]);
         assert!(gap < 1e-3, "gap {gap} m");
     }
+}
+
+#[test]
+fn fusion_flags_need_observations() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = bin()
+        .args(["run", "--imu", "none.csv", "--out"])
+        .arg(dir.path().join("t.csv"))
+        .args(["--fusion", "paper"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--fusion needs --observations"));
+}
+
+/// Linear interpolation of a trajectory at time `t` (None outside it).
+fn position_at(traj: &[Step], t: f64) -> Option<[f64; 2]> {
+    let k = traj.iter().position(|s| s.t >= t)?;
+    if k == 0 {
+        return (traj[0].t == t).then(|| [traj[0].x, traj[0].y]);
+    }
+    let (a, b) = (&traj[k - 1], &traj[k]);
+    let u = (t - a.t) / (b.t - a.t);
+    Some([a.x + u * (b.x - a.x), a.y + u * (b.y - a.y)])
+}
+
+/// RMSE and max error of `traj` at the reference points `eval`.
+fn marker_errors(traj: &[Step], eval: &[(f64, f64, f64)]) -> (f64, f64, usize) {
+    let errs: Vec<f64> = eval
+        .iter()
+        .filter_map(|(t, x, y)| position_at(traj, *t).map(|p| (p[0] - x).hypot(p[1] - y)))
+        .collect();
+    let rmse = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
+    (rmse, errs.iter().copied().fold(0.0, f64::max), errs.len())
+}
+
+/// Evidence 3: real IMU, real markers. On the shared humolire walks the markers at even
+/// indices become fixes (an OBS.csv with a level camera at each marker time, 100 inliers, yaw =
+/// direction of arrival from the previous fix point, the start position for marker 0: a marker
+/// gives no yaw and this uses no odd marker), and every method is evaluated at the odd markers
+/// only. `ours-heading-noyaw` is the heading model with `use_fix_yaw = false`.
+#[test]
+fn real_walks_fused_with_even_markers_evaluated_at_odd_markers() {
+    let mut any = false;
+    for walk in ["square_2x", "straight", "weinberg_1f"] {
+        let Some(dir) = shared_path(&format!("data/humolire/user1/{walk}")) else {
+            return;
+        };
+        any = true;
+        let reference = read_humolire(&dir).unwrap();
+        let start = &reference.points[0];
+        let markers = &reference.points[1..];
+        let mut fixes = Vec::new();
+        let mut prev = (start.x, start.y);
+        let mut eval = Vec::new();
+        for (k, m) in markers.iter().enumerate() {
+            if k % 2 == 0 {
+                fixes.push(Fix {
+                    t: m.t,
+                    x: m.x,
+                    y: m.y,
+                    camera_yaw: Some((m.y - prev.1).atan2(m.x - prev.0)),
+                    inliers: 100,
+                });
+                prev = (m.x, m.y);
+            } else {
+                eval.push((m.t, m.x, m.y));
+            }
+        }
+        let tmp = tempfile::tempdir().unwrap();
+        let obs = tmp.path().join("obs.csv");
+        write_observations(&obs, &fixes).unwrap();
+        let out = tmp.path().join("all");
+        let o = bin()
+            .args(["run", "--imu"])
+            .arg(&dir)
+            .arg("--observations")
+            .arg(&obs)
+            .args(["--method", "all", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let cfg = tmp.path().join("noyaw.toml");
+        std::fs::write(&cfg, "[fusion]\nuse_fix_yaw = false\n").unwrap();
+        let noyaw = tmp.path().join("noyaw.csv");
+        let o = bin()
+            .args(["run", "--imu"])
+            .arg(&dir)
+            .arg("--observations")
+            .arg(&obs)
+            .args(["--fusion", "heading", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&noyaw)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut rows = Vec::new();
+        for (label, path) in [
+            ("pdr", out.join("pdr.csv")),
+            ("dw", out.join("dw.csv")),
+            ("ours-paper", out.join("ours-paper.csv")),
+            ("ours-heading", out.join("ours-heading.csv")),
+            ("ours-heading-noyaw", noyaw),
+        ] {
+            let traj = read_trajectory_csv(&path).unwrap();
+            let (rmse, max, n) = marker_errors(&traj, &eval);
+            println!(
+                "{walk}: {label:>18}: RMSE {rmse:.3} m, max {max:.3} m at {n} odd markers ({} fixes)",
+                fixes.len()
+            );
+            rows.push((label, rmse, max));
+        }
+        let pdr = rows[0].1;
+        for (label, rmse, _) in &rows[1..] {
+            assert!(
+                *rmse < pdr,
+                "{walk}: {label} {rmse} not better than PDR {pdr}"
+            );
+        }
+    }
+    assert!(any);
 }

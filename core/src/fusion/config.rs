@@ -16,7 +16,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::robust::{Kernel, KernelKind, TUKEY_DEFAULT_C};
-use super::smoother::SmootherConfig;
+use super::smoother::{NewFactorWeight, SmootherConfig};
 use crate::{Error, Result};
 
 /// The graph model of `ours`.
@@ -105,7 +105,11 @@ impl Default for FusionConfig {
             yaw_sigma_rad: 0.1,
             use_fix_yaw: true,
             dw_half_weight_inliers: 100.0,
-            smoother: SmootherConfig::default(),
+            smoother: SmootherConfig {
+                new_factor_weight: NewFactorWeight::LeastSquares,
+                max_iterations: 8,
+                ..SmootherConfig::default()
+            },
         }
     }
 }

@@ -49,17 +49,35 @@ pub struct SmootherConfig {
     pub wildfire_threshold: f64,
     /// Re-elimination passes per update (relinearisation and re-weighting iterate).
     pub max_iterations: usize,
+    /// Weight a new robust factor starts with.
+    pub new_factor_weight: NewFactorWeight,
+}
+
+/// The IRLS weight a robust factor gets when it is added.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NewFactorWeight {
+    /// The kernel's weight at the current estimate (what GTSAM's ISAM2 does: new factors are
+    /// linearised at the current values). A correct fix arriving after more drift than the
+    /// kernel's threshold is then never admitted.
+    AtEstimate,
+    /// Weight 1 (IRLS started from the least-squares solution, per new factor): the update
+    /// first moves towards the fix, then re-weights it at the moved estimate, so a correct fix
+    /// after long drift is admitted and a gross outlier, still far after the move, is rejected.
+    LeastSquares,
 }
 
 impl Default for SmootherConfig {
     /// Tuned to keep the incremental estimate within a millimetre of the batch optimum on
-    /// walks with a fix every few steps, at a few microseconds per step.
+    /// walks with a fix every few steps, at a few microseconds per step; new robust factors
+    /// weighted at the current estimate, as GTSAM's ISAM2 (the factor-log replay semantics).
     fn default() -> Self {
         SmootherConfig {
             relinearize_threshold: 1e-3,
             weight_threshold: 1e-4,
             wildfire_threshold: 1e-6,
             max_iterations: 4,
+            new_factor_weight: NewFactorWeight::AtEstimate,
         }
     }
 }
@@ -229,8 +247,13 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
                 self.nodes.len()
             )));
         }
-        let x = self.estimate(node);
-        let weight = factor.kernel().weight(factor.linearize(&x).e.norm());
+        let weight = match self.config.new_factor_weight {
+            NewFactorWeight::AtEstimate => {
+                let x = self.estimate(node);
+                factor.kernel().weight(factor.linearize(&x).e.norm())
+            }
+            NewFactorWeight::LeastSquares => 1.0,
+        };
         let index = u32::try_from(self.unaries.len())
             .map_err(|_| graph_error("too many unary factors".into()))?;
         self.unaries.push(UnaryEntry {
