@@ -1,7 +1,8 @@
 //! Per-step update cost of the incremental smoother at 1,000, 10,000 and 100,000 steps of
 //! history, with a fix every 3 steps of which 10% are gross outliers (5-30 m off), for both
 //! models. Criterion measures the mean time of one step (push + fix + update) after the chain
-//! has been prefilled to the given length; a pre-pass also prints the per-update median and
+//! has been prefilled to the given length, with the solver settings `run` uses
+//! (`FusionConfig::default().smoother`); a pre-pass also prints the per-update median and
 //! p99 over 30,000 individually timed steps and the memory per step.
 
 use std::hint::black_box;
@@ -17,7 +18,7 @@ use reloc_pdr_core::fusion::factors::{
 use reloc_pdr_core::fusion::methods::HeadingSmoother;
 use reloc_pdr_core::fusion::replay::Point2Smoother;
 use reloc_pdr_core::fusion::robust::Kernel;
-use reloc_pdr_core::fusion::smoother::SmootherConfig;
+use reloc_pdr_core::fusion::FusionConfig;
 
 const FIX_EVERY: usize = 3;
 const OUTLIER_FRACTION: f64 = 0.1;
@@ -104,7 +105,7 @@ fn fix_factor(z: [f64; 2], kernel: Kernel) -> PositionFix {
 
 impl Model for Point2Smoother {
     fn start() -> Self {
-        let mut s = Point2Smoother::new(SmootherConfig::default()).unwrap();
+        let mut s = Point2Smoother::new(FusionConfig::default().smoother).unwrap();
         s.push_first(SVector::<f64, 2>::zeros()).unwrap();
         s.add_unary(0, fix_factor([0.0, 0.0], Kernel::NONE))
             .unwrap();
@@ -134,7 +135,7 @@ impl Model for Point2Smoother {
 
 impl Model for HeadingSmoother {
     fn start() -> Self {
-        let mut s = HeadingSmoother::new(SmootherConfig::default()).unwrap();
+        let mut s = HeadingSmoother::new(FusionConfig::default().smoother).unwrap();
         s.push_first(SVector::<f64, 3>::zeros()).unwrap();
         s.add_unary(
             0,

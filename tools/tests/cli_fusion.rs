@@ -314,6 +314,13 @@ fn real_walks_fused_with_even_markers_evaluated_at_odd_markers() {
                 "{walk}: {label} {rmse} not better than PDR {pdr}"
             );
         }
+        // The heading model (the default) beats the paper's model on every walk.
+        assert!(
+            rows[3].1 < rows[2].1,
+            "{walk}: heading {} vs paper {}",
+            rows[3].1,
+            rows[2].1
+        );
     }
     assert!(any);
 }
