@@ -3,7 +3,11 @@
 //!
 //! - [`Association::Interpolate`] (default, the paper's marker evaluation): at every reference
 //!   time the estimate is interpolated linearly in time between its two neighbouring points.
-//!   Reference times outside the estimate's time span are dropped and counted, never extrapolated.
+//!   Reference times outside the estimate's time span are dropped and counted, never extrapolated,
+//!   except that a reference time at most `end_hold_s` after the estimate's last point takes that
+//!   last position: a step-wise estimate ends at the walker's last detected step, and a walker who
+//!   reaches the final marker a few hundredths of a second later is still there (default
+//!   [`DEFAULT_END_HOLD_S`]).
 //! - [`Association::Nearest`] (evo's `evo_ape tum` association): starting from the trajectory
 //!   with fewer poses (the estimate when both have as many), each of its stamps is paired with the
 //!   nearest stamp of the other one when they differ by at most `max_time_diff` seconds (evo's
@@ -15,6 +19,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::estimate::EstimatePoint;
 use crate::reference::RefPoint;
+
+/// How long after its last point an estimate holds its last position for interpolation, seconds.
+pub const DEFAULT_END_HOLD_S: f64 = 1.0;
 
 /// evo's default `--t_max_diff`, seconds.
 pub const EVO_DEFAULT_MAX_TIME_DIFF_S: f64 = 0.01;
@@ -94,24 +101,38 @@ pub fn estimate_at(points: &[EstimatePoint], t: f64) -> Option<(Vector3<f64>, us
     interpolate_at(points, t, |p| p.t, |p| p.position).map(|(pos, k)| (pos, points[k].step))
 }
 
+/// As [`estimate_at`], and the last position for `t` at most `end_hold_s` after the last point.
+fn estimate_at_or_held(
+    points: &[EstimatePoint],
+    t: f64,
+    end_hold_s: f64,
+) -> Option<(Vector3<f64>, usize)> {
+    estimate_at(points, t).or_else(|| {
+        let last = points.last()?;
+        (t > last.t && t <= last.t + end_hold_s).then_some((last.position, last.step))
+    })
+}
+
 /// The reference's position interpolated at `t`.
 pub fn reference_at(points: &[RefPoint], t: f64) -> Option<Vector3<f64>> {
     interpolate_at(points, t, |p| p.t, RefPoint::position).map(|(pos, _)| pos)
 }
 
-/// Pairs estimate and reference points with the given association.
+/// Pairs estimate and reference points with the given association. `end_hold_s` applies to
+/// [`Association::Interpolate`] only (see the module docs).
 pub fn associate(
     reference: &[RefPoint],
     estimate: &[EstimatePoint],
     association: Association,
     max_time_diff: f64,
+    end_hold_s: f64,
 ) -> Associated {
     let pairs: Vec<Pair> = match association {
         Association::Interpolate => reference
             .iter()
             .enumerate()
             .filter_map(|(i, r)| {
-                estimate_at(estimate, r.t).map(|(pos, step)| Pair {
+                estimate_at_or_held(estimate, r.t, end_hold_s).map(|(pos, step)| Pair {
                     t: r.t,
                     ref_index: i,
                     reference: r.position(),
@@ -226,6 +247,7 @@ mod tests {
             &est(&[1.0, 2.0, 4.0]),
             Association::Interpolate,
             0.0,
+            0.0,
         );
         assert_eq!(a.pairs.len(), 2);
         assert_eq!(a.dropped, 2);
@@ -235,11 +257,27 @@ mod tests {
     }
 
     #[test]
+    fn interpolate_holds_the_last_position_briefly() {
+        let r = refs(&[1.5, 4.5, 5.5]);
+        let a = associate(
+            &r,
+            &est(&[1.0, 2.0, 4.0]),
+            Association::Interpolate,
+            0.0,
+            1.0,
+        );
+        let idx: Vec<usize> = a.pairs.iter().map(|p| p.ref_index).collect();
+        assert_eq!(idx, vec![0, 1]);
+        assert_eq!(a.pairs[1].estimate, est(&[4.0])[0].position);
+        assert_eq!(a.dropped, 1);
+    }
+
+    #[test]
     fn nearest_association_follows_evo_rules() {
         // Estimate shorter: each estimate stamp finds the nearest reference stamp within 0.01 s.
         let r = refs(&[0.0, 0.01, 0.02, 0.03, 0.04, 0.05]);
         let e = est(&[0.004, 0.015, 0.1]);
-        let a = associate(&r, &e, Association::Nearest, 0.01);
+        let a = associate(&r, &e, Association::Nearest, 0.01, 0.0);
         let idx: Vec<usize> = a.pairs.iter().map(|p| p.ref_index).collect();
         // 0.015 is equally far from 0.01 and 0.02 (up to rounding): the earlier one wins ties.
         assert_eq!(idx[0], 0);
@@ -252,6 +290,7 @@ mod tests {
             &est(&[0.0, 0.5, 0.995, 2.0]),
             Association::Nearest,
             0.01,
+            0.0,
         );
         assert_eq!(a.pairs.len(), 2);
         assert!((a.pairs[1].estimate.x - 1.99).abs() < 1e-12);

@@ -15,7 +15,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::align::{fit_alignment, AlignMode, Similarity};
-use crate::associate::{associate, reference_at, Association, Pair, EVO_DEFAULT_MAX_TIME_DIFF_S};
+use crate::associate::{
+    associate, reference_at, Association, Pair, DEFAULT_END_HOLD_S, EVO_DEFAULT_MAX_TIME_DIFF_S,
+};
 use crate::error::{EvalError, Result};
 use crate::estimate::{Estimate, EstimatePoint};
 use crate::metrics::{error_stats, ErrorDims, ErrorStats};
@@ -36,6 +38,8 @@ pub struct EvalConfig {
     pub association: Association,
     /// Maximum time difference of a nearest-stamp pair, seconds (evo `--t_max_diff`).
     pub max_time_diff_s: f64,
+    /// How long after its last point an estimate holds its last position (interpolation).
+    pub end_hold_s: f64,
     /// Added to every estimate time to bring it into the reference clock, seconds.
     pub time_offset_s: f64,
     /// Horizontal or 3-D errors.
@@ -48,6 +52,7 @@ impl Default for EvalConfig {
             align: AlignMode::None,
             association: Association::Interpolate,
             max_time_diff_s: EVO_DEFAULT_MAX_TIME_DIFF_S,
+            end_hold_s: DEFAULT_END_HOLD_S,
             time_offset_s: 0.0,
             errors: ErrorDims::Horizontal,
         }
@@ -64,6 +69,12 @@ impl EvalConfig {
             return Err(EvalError::Config(format!(
                 "max_time_diff_s = {} must be > 0",
                 self.max_time_diff_s
+            )));
+        }
+        if !(self.end_hold_s.is_finite() && self.end_hold_s >= 0.0) {
+            return Err(EvalError::Config(format!(
+                "end_hold_s = {} must be >= 0",
+                self.end_hold_s
             )));
         }
         if !self.time_offset_s.is_finite() {
@@ -191,6 +202,7 @@ fn evaluate_one(
         &shifted,
         cfg.association,
         cfg.max_time_diff_s,
+        cfg.end_hold_s,
     );
     if assoc.pairs.is_empty() {
         let (r0, r1) = reference.span();

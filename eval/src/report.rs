@@ -69,6 +69,7 @@ pub fn metrics_json(ev: &Evaluation) -> Value {
         "alignment_description": ev.config.align.description(),
         "association": ev.config.association.name(),
         "max_time_diff_s": ev.config.max_time_diff_s,
+        "end_hold_s": ev.config.end_hold_s,
         "time_offset_s": ev.config.time_offset_s,
         "errors": ev.config.errors.name(),
         "reference": {

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use clap::ValueEnum;
 use reloc_pdr_eval::align::AlignMode;
-use reloc_pdr_eval::associate::{Association, EVO_DEFAULT_MAX_TIME_DIFF_S};
+use reloc_pdr_eval::associate::{Association, DEFAULT_END_HOLD_S, EVO_DEFAULT_MAX_TIME_DIFF_S};
 use reloc_pdr_eval::estimate::load_estimate;
 use reloc_pdr_eval::evaluate::{evaluate, EvalConfig};
 use reloc_pdr_eval::metrics::ErrorDims;
@@ -87,6 +87,10 @@ pub struct Args {
     /// Maximum time difference of a nearest-stamp pair, seconds (evo --t_max_diff).
     #[arg(long, default_value_t = EVO_DEFAULT_MAX_TIME_DIFF_S)]
     t_max_diff: f64,
+    /// With --associate interpolate: a reference time at most this long after an estimate's last
+    /// point takes that last position, seconds [default: 1 for marker references, 0 for TUM].
+    #[arg(long)]
+    end_hold: Option<f64>,
     /// Error components.
     #[arg(long, value_enum, default_value = "horizontal")]
     errors: ErrorsArg,
@@ -154,6 +158,10 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
             AssociateArg::Nearest => Association::Nearest,
         },
         max_time_diff_s: args.t_max_diff,
+        end_hold_s: args.end_hold.unwrap_or(match reference.format {
+            ReferenceFormat::Tum => 0.0,
+            _ => DEFAULT_END_HOLD_S,
+        }),
         time_offset_s,
         errors: match args.errors {
             ErrorsArg::Horizontal => ErrorDims::Horizontal,
