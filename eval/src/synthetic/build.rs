@@ -223,8 +223,8 @@ fn build_corridor(b: &mut Builder, c: &Corridor, ci: usize, world: &WorldDescrip
         (c.poster_spacing_m, 0.6, 1.0, 0.85),
     ];
     let door_color = [0.55, 0.38, 0.22];
-    for (si, seg) in segs.iter().enumerate() {
-        for side in 0..2 {
+    for (seg, reserved) in segs.iter().zip(reserved.iter_mut()) {
+        for (side, reserved) in reserved.iter_mut().enumerate() {
             let into = into_wall(seg.1, side);
             for (kind, &(spacing, width, bottom, height)) in kinds.iter().enumerate() {
                 if spacing <= 0.0 {
@@ -233,7 +233,7 @@ fn build_corridor(b: &mut Builder, c: &Corridor, ci: usize, world: &WorldDescrip
                 let mut s = seg.3 + margin + b.rng.random_range(0.0..spacing);
                 while s + width / 2.0 < seg.3 + seg.2 - margin {
                     let (a, e) = (s - width / 2.0 - 0.2, s + width / 2.0 + 0.2);
-                    if s - width / 2.0 > seg.3 + margin && free(&reserved[si][side], a, e) {
+                    if s - width / 2.0 > seg.3 + margin && free(reserved, a, e) {
                         let seed: u64 = b.rng.random();
                         let tex = match kind {
                             0 => b.texture(texture::door(seed, door_color)),
@@ -242,7 +242,7 @@ fn build_corridor(b: &mut Builder, c: &Corridor, ci: usize, world: &WorldDescrip
                         };
                         let centre = seg.0 + seg.1 * (s - seg.3) + into * (half - ITEM_OFFSET_M);
                         b.quad(wall_item(centre, into, width, bottom, height, tex), false);
-                        reserved[si][side].push((a, e));
+                        reserved.push((a, e));
                     }
                     s += spacing * b.rng.random_range(0.6..1.4);
                 }

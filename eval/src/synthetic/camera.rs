@@ -64,6 +64,9 @@ impl Intrinsics {
     /// The unit ray (camera frame) through pixel position `(u, v)`.
     pub fn unproject(&self, u: f64, v: f64) -> Vector3<f64> {
         let (xd, yd) = ((u - self.cx) / self.fx, (v - self.cy) / self.fy);
+        if self.k1 == 0.0 {
+            return Vector3::new(xd, yd, 1.0).normalize();
+        }
         let rd = (xd * xd + yd * yd).sqrt();
         // Solve r (1 + k1 r²) = rd for r by Newton's method.
         let mut r = rd;
@@ -104,7 +107,10 @@ pub fn world_from_cam_looking(position: Point3<f64>, yaw: f64, tilt: f64) -> Iso
     let right = Vector3::new(yaw.sin(), -yaw.cos(), 0.0);
     let down = forward.cross(&right);
     let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[right, down, forward]));
-    Isometry3::from_parts(position.coords.into(), UnitQuaternion::from_rotation_matrix(&r))
+    Isometry3::from_parts(
+        position.coords.into(),
+        UnitQuaternion::from_rotation_matrix(&r),
+    )
 }
 
 #[cfg(test)]
@@ -138,8 +144,10 @@ mod tests {
             Vector3::new(0.0, 0.0, 1.0),
             Vector3::new(-1.0, 0.0, 0.0),
         ]));
-        let world_from_phone =
-            Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_rotation_matrix(&r));
+        let world_from_phone = Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_rotation_matrix(&r),
+        );
         let world_from_cam = world_from_phone * phone_from_cam();
         let fwd = world_from_cam.rotation * Vector3::z();
         assert!((fwd - Vector3::x()).norm() < 1e-12);

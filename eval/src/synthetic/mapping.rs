@@ -5,7 +5,8 @@
 //! Path: the route polyline with each corner replaced by a circular arc of radius
 //! [`MAPPING_TURN_RADIUS_M`] (less where the legs are short), walked at constant speed; the
 //! camera looks along the path tangent, `tilt_deg` below the horizon, at `height_m`.
-//! The frame time is arc length / speed (stops are not part of the mapping capture).
+//! The frame time is arc length / speed (stops are not part of the mapping capture). Frames
+//! are key frames: a new one after `spacing_m` of travel or [`MAX_YAW_STEP_DEG`] of turning.
 
 use nalgebra::{Isometry3, Point3, Vector2};
 
@@ -14,6 +15,10 @@ use super::world::{MappingSpec, Route};
 
 /// Radius of the rounded corners of the mapping path, metres.
 pub const MAPPING_TURN_RADIUS_M: f64 = 0.8;
+/// Largest heading change between two mapping frames, degrees.
+pub const MAX_YAW_STEP_DEG: f64 = 15.0;
+/// Arc-length resolution of the frame selection, metres.
+const FRAME_SEARCH_STEP_M: f64 = 0.01;
 /// Largest fraction of a leg a corner's rounding may take.
 const MAX_LEG_FRACTION: f64 = 0.45;
 
@@ -147,18 +152,38 @@ impl MappingPath {
         )
     }
 
-    /// The frames, one every `spacing_m`.
+    /// Heading (rad) at arc length `s`.
+    fn yaw_at(&self, s: f64) -> f64 {
+        let r = self.world_from_cam_at(s / self.spec.speed_mps).rotation * nalgebra::Vector3::z();
+        r.y.atan2(r.x)
+    }
+
+    /// The frames: a new frame once the camera has moved `spacing_m` or turned
+    /// [`MAX_YAW_STEP_DEG`] since the last one (key-frame selection of a video).
     pub fn frames(&self) -> Vec<MappingFrame> {
-        let n = (self.length / self.spec.spacing_m).floor() as usize + 1;
-        (0..n)
-            .map(|i| {
-                let t = i as f64 * self.spec.spacing_m / self.spec.speed_mps;
-                MappingFrame {
-                    t,
-                    world_from_cam: self.world_from_cam_at(t),
-                }
-            })
-            .collect()
+        let frame = |s: f64| {
+            let t = s / self.spec.speed_mps;
+            MappingFrame {
+                t,
+                world_from_cam: self.world_from_cam_at(t),
+            }
+        };
+        let mut out = vec![frame(0.0)];
+        let (mut last_s, mut last_yaw) = (0.0, self.yaw_at(0.0));
+        let mut s = 0.0;
+        while s < self.length {
+            s = (s + FRAME_SEARCH_STEP_M).min(self.length);
+            let yaw = self.yaw_at(s);
+            let turned = (yaw - last_yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            if s - last_s >= self.spec.spacing_m - 1e-9
+                || turned.abs() >= MAX_YAW_STEP_DEG.to_radians()
+            {
+                out.push(frame(s));
+                (last_s, last_yaw) = (s, yaw);
+            }
+        }
+        out
     }
 }
 
@@ -205,7 +230,14 @@ mod tests {
             let d = (f[1].world_from_cam.translation.vector
                 - f[0].world_from_cam.translation.vector)
                 .norm();
-            assert!(d <= 0.5 + 1e-9 && d > 0.45, "step {d}");
+            let (a, b) = (f[0].world_from_cam.rotation, f[1].world_from_cam.rotation);
+            let turn = a.angle_to(&b).to_degrees();
+            assert!(d <= 0.5 + 1e-6, "step {d}");
+            assert!(turn <= MAX_YAW_STEP_DEG + 0.5, "turn {turn}");
+            assert!(
+                d > 0.45 || turn > MAX_YAW_STEP_DEG - 0.5 || f[1].t == frames[frames.len() - 1].t,
+                "step {d}, turn {turn}"
+            );
         }
         // Halfway up the second leg the camera looks along +y.
         let mid = path.world_from_cam_at(10.0 - r + std::f64::consts::FRAC_PI_2 * r + 5.0 - r);

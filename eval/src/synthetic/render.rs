@@ -32,11 +32,13 @@ const LAMP_SOFTENING_M: f64 = 0.3;
 /// Longest ray, metres.
 const MAX_RAY_M: f64 = 250.0;
 /// Most samples along a motion-blur path.
-const MAX_BLUR_SAMPLES: usize = 24;
+const MAX_BLUR_SAMPLES: usize = 12;
 /// Display gamma.
 const GAMMA: f64 = 2.2;
 /// Occluders farther than this from the camera are not tested, metres.
 const OCCLUDER_RANGE_M: f64 = 60.0;
+/// Occluder faces farther than this behind the camera are not tested, metres.
+const OCCLUDER_BEHIND_M: f64 = 5.0;
 
 /// What the renderer needs besides the scene.
 #[derive(Debug, Clone)]
@@ -47,6 +49,41 @@ pub struct RenderSettings {
     pub supersample: u32,
     /// Light, exposure and noise.
     pub lighting: Lighting,
+    /// Unit rays (camera frame) through the pixel centres, row-major.
+    centre_rays: Vec<Vector3<f64>>,
+    /// Display transfer: 8-bit level of linear value `i / (GAMMA_LUT_SIZE - 1)`.
+    gamma_lut: Vec<f64>,
+}
+
+/// Entries of the gamma lookup table.
+const GAMMA_LUT_SIZE: usize = 4096;
+
+impl RenderSettings {
+    /// Settings with the per-pixel rays and the tone curve precomputed.
+    pub fn new(intrinsics: Intrinsics, supersample: u32, lighting: Lighting) -> Self {
+        let (w, h) = (intrinsics.width as usize, intrinsics.height as usize);
+        let centre_rays = (0..w * h)
+            .map(|i| intrinsics.unproject((i % w) as f64 + 0.5, (i / w) as f64 + 0.5))
+            .collect();
+        let gamma_lut = (0..GAMMA_LUT_SIZE)
+            .map(|i| 255.0 * (i as f64 / (GAMMA_LUT_SIZE - 1) as f64).powf(1.0 / GAMMA))
+            .collect();
+        Self {
+            intrinsics,
+            supersample,
+            lighting,
+            centre_rays,
+            gamma_lut,
+        }
+    }
+
+    /// 8-bit level (before noise) of a linear value in [0, 1], interpolated in the table.
+    fn level(&self, linear: f64) -> f64 {
+        let x = linear.clamp(0.0, 1.0) * (GAMMA_LUT_SIZE - 1) as f64;
+        let i = (x as usize).min(GAMMA_LUT_SIZE - 2);
+        let f = x - i as f64;
+        self.gamma_lut[i] * (1.0 - f) + self.gamma_lut[i + 1] * f
+    }
 }
 
 /// Linear radiance image with each pixel's world point (None for the sky).
@@ -87,8 +124,8 @@ fn shade(scene: &Scene, hit: &Hit, p: &Point3<f64>, lighting: &Lighting) -> [f64
     ];
     if lighting.haze_per_m > 0.0 {
         let f = (-lighting.haze_per_m * hit.t).exp();
-        for k in 0..3 {
-            c[k] = c[k] * f + lighting.sky[k] * (1.0 - f);
+        for (ck, sky) in c.iter_mut().zip(lighting.sky) {
+            *ck = *ck * f + sky * (1.0 - f);
         }
     }
     c
@@ -104,10 +141,17 @@ pub fn render_linear(
     let k = &settings.intrinsics;
     let (w, h) = (k.width as usize, k.height as usize);
     let o = Point3::from(world_from_cam.translation.vector);
+    let rot = world_from_cam.rotation.to_rotation_matrix();
+    let forward = rot * Vector3::z();
+    // Occluders in range and not behind the camera (their faces are within a few metres of
+    // the box origin corner).
     let occluders: Vec<_> = scene
         .occluder_quads(Some(time))
         .into_iter()
-        .filter(|q| (q.origin - o).norm() < OCCLUDER_RANGE_M)
+        .filter(|q| {
+            let rel = q.origin - o;
+            rel.norm() < OCCLUDER_RANGE_M && rel.dot(&forward) > -OCCLUDER_BEHIND_M
+        })
         .collect();
     let ss = settings.supersample.max(1) as usize;
     let mut rgb = vec![[0.0; 3]; w * h];
@@ -124,7 +168,7 @@ pub fn render_linear(
     };
     for y in 0..h {
         for x in 0..w {
-            let centre = pixel_ray(k, world_from_cam, x as f64 + 0.5, y as f64 + 0.5);
+            let centre = rot * settings.centre_rays[y * w + x];
             let (c, point) = trace(&centre);
             points[y * w + x] = point;
             if ss == 1 {
@@ -136,7 +180,7 @@ pub fn render_linear(
                 for sx in 0..ss {
                     let u = x as f64 + (sx as f64 + 0.5) / ss as f64;
                     let v = y as f64 + (sy as f64 + 0.5) / ss as f64;
-                    let (c, _) = trace(&pixel_ray(k, world_from_cam, u, v));
+                    let (c, _) = trace(&(rot * k.unproject(u, v)));
                     for i in 0..3 {
                         acc[i] += c[i];
                     }
@@ -175,12 +219,18 @@ fn bilinear(img: &LinearImage, x: f64, y: f64) -> [f64; 3] {
 /// Applies motion blur: `start` and `end` are the camera poses at the exposure's ends.
 pub fn motion_blur(
     img: &LinearImage,
-    k: &Intrinsics,
+    settings: &RenderSettings,
     world_from_cam: &Isometry3<f64>,
     start: &Isometry3<f64>,
     end: &Isometry3<f64>,
 ) -> LinearImage {
+    let k = &settings.intrinsics;
     let (start_inv, end_inv) = (start.inverse(), end.inverse());
+    // Rotations from this camera's frame into the exposure's end cameras (sky pixels).
+    let (start_from_cam, end_from_cam) = (
+        (start_inv.rotation * world_from_cam.rotation).to_rotation_matrix(),
+        (end_inv.rotation * world_from_cam.rotation).to_rotation_matrix(),
+    );
     let mut out = img.clone();
     for y in 0..img.height {
         for x in 0..img.width {
@@ -191,17 +241,17 @@ pub fn motion_blur(
                     k.project(&(end_inv * p).coords),
                 ),
                 None => {
-                    let d = world_from_cam.rotation * k.unproject(x as f64 + 0.5, y as f64 + 0.5);
+                    let d = settings.centre_rays[i];
                     (
-                        k.project(&(start_inv.rotation * d)),
-                        k.project(&(end_inv.rotation * d)),
+                        k.project(&(start_from_cam * d)),
+                        k.project(&(end_from_cam * d)),
                     )
                 }
             };
             let (Some(pa), Some(pb)) = (pa, pb) else {
                 continue;
             };
-            let len = (pb[0] - pa[0]).hypot(pb[1] - pa[1]);
+            let len = ((pb[0] - pa[0]).powi(2) + (pb[1] - pa[1]).powi(2)).sqrt();
             let n = (len.ceil() as usize + 1).min(MAX_BLUR_SAMPLES);
             if n < 2 {
                 continue;
@@ -228,7 +278,8 @@ pub fn motion_blur(
 }
 
 /// Exposure, vignetting, gamma and sensor noise: the 8-bit image the phone would store.
-pub fn develop(img: &LinearImage, lighting: &Lighting, noise_seed: u64) -> RgbImage {
+pub fn develop(img: &LinearImage, settings: &RenderSettings, noise_seed: u64) -> RgbImage {
+    let lighting = &settings.lighting;
     let mut rng = ChaCha8Rng::seed_from_u64(noise_seed);
     let (w, h) = (img.width, img.height);
     let (hx, hy) = (w as f64 / 2.0, h as f64 / 2.0);
@@ -242,7 +293,7 @@ pub fn develop(img: &LinearImage, lighting: &Lighting, noise_seed: u64) -> RgbIm
             let mut px = [0u8; 3];
             for k in 0..3 {
                 let linear = (c[k] * lighting.exposure_gain * vig).clamp(0.0, 1.0);
-                let level = 255.0 * linear.powf(1.0 / GAMMA);
+                let level = settings.level(linear);
                 let sigma = (lighting.read_noise.powi(2) + lighting.shot_noise * level).sqrt();
                 let z: f64 = StandardNormal.sample(&mut rng);
                 px[k] = (level + sigma * z).round().clamp(0.0, 255.0) as u8;
@@ -268,7 +319,7 @@ pub fn render_image(
     let img = if half > 0.0 {
         motion_blur(
             &sharp,
-            &settings.intrinsics,
+            settings,
             &world_from_cam,
             &pose_at(time - half),
             &pose_at(time + half),
@@ -276,10 +327,5 @@ pub fn render_image(
     } else {
         sharp
     };
-    develop(&img, &settings.lighting, noise_seed)
-}
-
-/// The direction (world frame) of the ray through a pixel position.
-pub fn pixel_ray(k: &Intrinsics, world_from_cam: &Isometry3<f64>, u: f64, v: f64) -> Vector3<f64> {
-    world_from_cam.rotation * k.unproject(u, v)
+    develop(&img, settings, noise_seed)
 }

@@ -215,16 +215,28 @@ fn markers(world: &WorldDescription, walk: &Walk) -> Vec<MarkerPass> {
     out
 }
 
+/// A batch of images to render: the camera pose over time and the image times.
+struct Shots<'a> {
+    stage: &'a str,
+    dir: &'a Path,
+    times: &'a [f64],
+    pose_at: &'a (dyn Fn(f64) -> Isometry3<f64> + Sync),
+    noise_seed: u64,
+}
+
 fn render_all(
-    stage: &str,
-    dir: &Path,
-    times: &[f64],
-    pose_at: &(dyn Fn(f64) -> Isometry3<f64> + Sync),
+    shots: Shots<'_>,
     built: &super::build::BuiltWorld,
     settings: &RenderSettings,
-    noise_seed: u64,
     progress: &dyn Progress,
 ) -> Result<()> {
+    let Shots {
+        stage,
+        dir,
+        times,
+        pose_at,
+        noise_seed,
+    } = shots;
     progress.start(stage, times.len());
     times.par_iter().enumerate().try_for_each(|(i, &t)| {
         let seed = noise_seed.wrapping_add((i as u64).wrapping_mul(0x6A09_E667_F3BC_C909));
@@ -252,11 +264,8 @@ pub fn simulate(
         )));
     }
     let intrinsics = Intrinsics::from_hfov(width, height, world.camera.hfov_deg, world.camera.k1);
-    let settings = RenderSettings {
-        intrinsics,
-        supersample: world.camera.supersample,
-        lighting: world.lighting.clone(),
-    };
+    let settings =
+        RenderSettings::new(intrinsics, world.camera.supersample, world.lighting.clone());
 
     progress.start("building world", 1);
     let built = build_world(world, seed)?;
@@ -269,16 +278,15 @@ pub fn simulate(
     let times: Vec<f64> = frames.iter().map(|f| f.t).collect();
     let names: Vec<String> = (0..frames.len()).map(image_name).collect();
     let map_pose = |t: f64| path.world_from_cam_at(t);
-    render_all(
-        "mapping images",
-        &out.join("mapping/images"),
-        &times,
-        &map_pose,
-        &built,
-        &settings,
-        seed ^ SEED_IMAGE_NOISE,
-        progress,
-    )?;
+    let map_dir = out.join("mapping/images");
+    let shots = Shots {
+        stage: "mapping images",
+        dir: &map_dir,
+        times: &times,
+        pose_at: &map_pose,
+        noise_seed: seed ^ SEED_IMAGE_NOISE,
+    };
+    render_all(shots, &built, &settings, progress)?;
     let gt: Vec<(f64, Isometry3<f64>)> = frames.iter().map(|f| (f.t, f.world_from_cam)).collect();
     write_poses_tum(&out.join("mapping/groundtruth.tum"), &gt)?;
 
@@ -315,16 +323,15 @@ pub fn simulate(
     let query_times: Vec<f64> = walk.steps.iter().map(|s| s.t).collect();
     let cam_mount = phone_from_cam();
     let query_pose = |t: f64| walk.world_from_phone_at(t) * cam_mount;
-    render_all(
-        "query images",
-        &out.join("query/images"),
-        &query_times,
-        &query_pose,
-        &built,
-        &settings,
-        seed ^ SEED_IMAGE_NOISE ^ 1,
-        progress,
-    )?;
+    let query_dir = out.join("query/images");
+    let shots = Shots {
+        stage: "query images",
+        dir: &query_dir,
+        times: &query_times,
+        pose_at: &query_pose,
+        noise_seed: seed ^ SEED_IMAGE_NOISE ^ 1,
+    };
+    render_all(shots, &built, &settings, progress)?;
     let rows: Vec<(f64, String)> = query_times
         .iter()
         .enumerate()

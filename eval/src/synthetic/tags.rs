@@ -50,7 +50,11 @@ pub fn tag36h11_bitmap(id: u32) -> Option<(usize, Vec<u8>)> {
             if im.is_null() {
                 None
             } else {
-                let (w, h, stride) = ((*im).width as usize, (*im).height as usize, (*im).stride as usize);
+                let (w, h, stride) = (
+                    (*im).width as usize,
+                    (*im).height as usize,
+                    (*im).stride as usize,
+                );
                 let mut pixels = Vec::with_capacity(w * h);
                 for y in 0..h {
                     for x in 0..w {
@@ -110,12 +114,21 @@ impl PlacedTag {
         let n = Vector3::new(normal.x, normal.y, 0.0).normalize();
         // Viewer faces -n; their right is (-n) x z.
         let right = (-n).cross(&Vector3::z());
-        Self { id, size_m, center, normal: n, right }
+        Self {
+            id,
+            size_m,
+            center,
+            normal: n,
+            right,
+        }
     }
 
     /// The four black-square corners in detector order (see module docs).
     pub fn corners(&self) -> [Point3<f64>; 4] {
-        let (r, u) = (self.right * self.size_m / 2.0, Vector3::z() * self.size_m / 2.0);
+        let (r, u) = (
+            self.right * self.size_m / 2.0,
+            Vector3::z() * self.size_m / 2.0,
+        );
         let c = self.center;
         [c - r - u, c + r - u, c + r + u, c - r + u]
     }
@@ -129,8 +142,7 @@ impl PlacedTag {
 }
 
 /// Header of `world/tags.csv`.
-pub const TAGS_CSV_HEADER: &str =
-    "id,size,cx,cy,cz,nx,ny,nz,x0,y0,z0,x1,y1,z1,x2,y2,z2,x3,y3,z3";
+pub const TAGS_CSV_HEADER: &str = "id,size,cx,cy,cz,nx,ny,nz,x0,y0,z0,x1,y1,z1,x2,y2,z2,x3,y3,z3";
 
 /// Writes `world/tags.csv` (atomically).
 pub fn write_tags_csv(path: &Path, tags: &[PlacedTag]) -> Result<()> {
@@ -141,7 +153,14 @@ pub fn write_tags_csv(path: &Path, tags: &[PlacedTag]) -> Result<()> {
             write!(
                 w,
                 "{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
-                t.id, t.size_m, t.center.x, t.center.y, t.center.z, t.normal.x, t.normal.y, t.normal.z
+                t.id,
+                t.size_m,
+                t.center.x,
+                t.center.y,
+                t.center.z,
+                t.normal.x,
+                t.normal.y,
+                t.normal.z
             )
             .map_err(io)?;
             for c in t.corners() {
@@ -158,7 +177,12 @@ pub fn read_tags_csv(path: &Path) -> Result<Vec<PlacedTag>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let mut lines = text.lines();
     if lines.next().map(str::trim) != Some(TAGS_CSV_HEADER) {
-        return Err(Error::parse(path, 1, "header", format!("expected `{TAGS_CSV_HEADER}`")));
+        return Err(Error::parse(
+            path,
+            1,
+            "header",
+            format!("expected `{TAGS_CSV_HEADER}`"),
+        ));
     }
     let names: Vec<&str> = TAGS_CSV_HEADER.split(',').collect();
     let mut tags = Vec::new();
@@ -190,7 +214,12 @@ pub fn read_tags_csv(path: &Path) -> Result<Vec<PlacedTag>> {
         for (k, c) in tag.corners().iter().enumerate() {
             let f = Point3::new(v[7 + 3 * k], v[8 + 3 * k], v[9 + 3 * k]);
             if (c - f).norm() > 1e-4 {
-                return Err(Error::parse(path, line_no, names[8 + 3 * k], "corner inconsistent with centre/normal"));
+                return Err(Error::parse(
+                    path,
+                    line_no,
+                    names[8 + 3 * k],
+                    "corner inconsistent with centre/normal",
+                ));
             }
         }
         tags.push(tag);
@@ -215,7 +244,12 @@ mod tests {
 
     #[test]
     fn corners_are_in_detector_order_and_round_trip() {
-        let t = PlacedTag::upright(3, 0.16, Point3::new(1.0, 2.0, 1.5), Vector3::new(-1.0, 0.0, 0.0));
+        let t = PlacedTag::upright(
+            3,
+            0.16,
+            Point3::new(1.0, 2.0, 1.5),
+            Vector3::new(-1.0, 0.0, 0.0),
+        );
         let c = t.corners();
         // Facing +x (normal -x), right is -y... viewer faces +x, right = (0,-1,0).
         assert!((c[1] - c[0] - Vector3::new(0.0, -0.16, 0.0)).norm() < 1e-12);

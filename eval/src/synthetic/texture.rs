@@ -50,19 +50,19 @@ pub struct Texture {
 
 impl Texture {
     fn new(width: usize, height: usize, mapping: Mapping) -> Self {
-        Self { width, height, texels: vec![[0, 0, 0, 0]; width * height], mapping }
+        Self {
+            width,
+            height,
+            texels: vec![[0, 0, 0, 0]; width * height],
+            mapping,
+        }
     }
 
     fn fill(&mut self, mut f: impl FnMut(usize, usize) -> ([f64; 3], f64)) {
         for y in 0..self.height {
             for x in 0..self.width {
                 let (c, e) = f(x, y);
-                self.texels[y * self.width + x] = [
-                    to_u8(c[0]),
-                    to_u8(c[1]),
-                    to_u8(c[2]),
-                    to_u8(e),
-                ];
+                self.texels[y * self.width + x] = [to_u8(c[0]), to_u8(c[1]), to_u8(c[2]), to_u8(e)];
             }
         }
     }
@@ -122,7 +122,11 @@ fn scale(c: [f64; 3], s: f64) -> [f64; 3] {
 }
 
 fn mix(a: [f64; 3], b: [f64; 3], t: f64) -> [f64; 3] {
-    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
+    [
+        a[0] + (b[0] - a[0]) * t,
+        a[1] + (b[1] - a[1]) * t,
+        a[2] + (b[2] - a[2]) * t,
+    ]
 }
 
 /// Integer hash of a lattice point to [0, 1).
@@ -222,7 +226,11 @@ pub fn material_texture(spec: &MaterialSpec, seed: u64, night: bool) -> Texture 
                     (scale(*color, 0.55), 0.0)
                 } else {
                     let tone = 0.9 + 0.2 * hash(cu as i64, cv as i64, seed);
-                    let speck = if hash(x as i64, y as i64, seed ^ 11) > 0.97 { 0.7 } else { 1.0 };
+                    let speck = if hash(x as i64, y as i64, seed ^ 11) > 0.97 {
+                        0.7
+                    } else {
+                        1.0
+                    };
                     let cloud = fbm(u, v, 16, 3, seed);
                     (scale(*color, tone * speck * (0.9 + 0.2 * cloud)), 0.0)
                 }
@@ -235,7 +243,10 @@ pub fn material_texture(spec: &MaterialSpec, seed: u64, night: bool) -> Texture 
                 let (u, v) = uv(x, y);
                 let grain = hash(x as i64, y as i64, seed);
                 let cloud = fbm(u, v, 8, 4, seed ^ 5);
-                (scale(*color, 0.7 + 0.35 * cloud + 0.25 * (grain - 0.5)), 0.0)
+                (
+                    scale(*color, 0.7 + 0.35 * cloud + 0.25 * (grain - 0.5)),
+                    0.0,
+                )
             });
             t
         }
@@ -250,13 +261,21 @@ pub fn material_texture(spec: &MaterialSpec, seed: u64, night: bool) -> Texture 
             });
             t
         }
-        MaterialSpec::Facade { color, window, window_spacing_m, storey_m, lit_fraction } => {
+        MaterialSpec::Facade {
+            color,
+            window,
+            window_spacing_m,
+            storey_m,
+            lit_fraction,
+        } => {
             let (cols, rows) = (4.0, 4.0);
             let (w_m, h_m) = (window_spacing_m * cols, storey_m * rows);
             let mut t = Texture::new(
                 n,
                 (n as f64 * h_m / w_m).round().max(8.0) as usize,
-                Mapping::Tiling { metres_per_texel: w_m / n as f64 },
+                Mapping::Tiling {
+                    metres_per_texel: w_m / n as f64,
+                },
             );
             let height = t.height;
             t.fill(|x, y| {
@@ -291,11 +310,21 @@ pub fn material_texture(spec: &MaterialSpec, seed: u64, night: bool) -> Texture 
 }
 
 fn tiling(n: usize, tile_m: f64) -> Texture {
-    Texture::new(n, n, Mapping::Tiling { metres_per_texel: tile_m / n as f64 })
+    Texture::new(
+        n,
+        n,
+        Mapping::Tiling {
+            metres_per_texel: tile_m / n as f64,
+        },
+    )
 }
 
 fn random_color(rng: &mut ChaCha8Rng) -> [f64; 3] {
-    [rng.random_range(0.05..0.95), rng.random_range(0.05..0.95), rng.random_range(0.05..0.95)]
+    [
+        rng.random_range(0.05..0.95),
+        rng.random_range(0.05..0.95),
+        rng.random_range(0.05..0.95),
+    ]
 }
 
 /// A poster of aspect `width_m / height_m` made of random shapes: a background, rectangles,
@@ -318,7 +347,12 @@ pub fn poster(seed: u64, aspect: f64) -> Texture {
         let shape = match rng.random_range(0..3) {
             0 => {
                 let (x0, y0) = (rng.random_range(0.0..0.8), rng.random_range(0.0..0.8));
-                Shape::Rect([x0, y0, x0 + rng.random_range(0.1..0.5), y0 + rng.random_range(0.05..0.4)])
+                Shape::Rect([
+                    x0,
+                    y0,
+                    x0 + rng.random_range(0.1..0.5),
+                    y0 + rng.random_range(0.05..0.4),
+                ])
             }
             1 => Shape::Disc([
                 rng.random_range(0.1..0.9),
@@ -330,7 +364,11 @@ pub fn poster(seed: u64, aspect: f64) -> Texture {
         shapes.push((shape, c));
     }
     let text_top = rng.random_range(0.6..0.8);
-    let text_color = if background.iter().sum::<f64>() > 1.5 { [0.05; 3] } else { [0.95; 3] };
+    let text_color = if background.iter().sum::<f64>() > 1.5 {
+        [0.05; 3]
+    } else {
+        [0.95; 3]
+    };
     let text_seed: u64 = rng.random();
     t.fill(|x, y| {
         let (u, v) = (x as f64 / w as f64, y as f64 / h as f64);
@@ -338,9 +376,7 @@ pub fn poster(seed: u64, aspect: f64) -> Texture {
         for (shape, sc) in &shapes {
             let inside = match *shape {
                 Shape::Rect([x0, y0, x1, y1]) => u >= x0 && u <= x1 && v >= y0 && v <= y1,
-                Shape::Disc([cx, cy, r]) => {
-                    ((u - cx) * aspect).powi(2) + (v - cy).powi(2) <= r * r
-                }
+                Shape::Disc([cx, cy, r]) => ((u - cx) * aspect).powi(2) + (v - cy).powi(2) <= r * r,
                 Shape::Stripe(c0, width) => ((u + v - c0).abs()) < width,
             };
             if inside {
@@ -370,7 +406,12 @@ pub fn notice_board(seed: u64, aspect: f64) -> Texture {
     let sheets: Vec<[f64; 4]> = (0..rng.random_range(4..9))
         .map(|_| {
             let (x0, y0) = (rng.random_range(0.05..0.7), rng.random_range(0.05..0.65));
-            [x0, y0, x0 + rng.random_range(0.12..0.25), y0 + rng.random_range(0.15..0.3)]
+            [
+                x0,
+                y0,
+                x0 + rng.random_range(0.12..0.25),
+                y0 + rng.random_range(0.15..0.3),
+            ]
         })
         .collect();
     t.fill(|x, y| {
@@ -378,7 +419,10 @@ pub fn notice_board(seed: u64, aspect: f64) -> Texture {
         if !(0.03..0.97).contains(&u) || !(0.03..0.97).contains(&v) {
             return ([0.35, 0.25, 0.15], 0.0);
         }
-        let mut c = scale([0.62, 0.45, 0.28], 0.75 + 0.5 * hash(x as i64, y as i64, seed));
+        let mut c = scale(
+            [0.62, 0.45, 0.28],
+            0.75 + 0.5 * hash(x as i64, y as i64, seed),
+        );
         for (k, s) in sheets.iter().enumerate() {
             if u >= s[0] && u <= s[2] && v >= s[1] && v <= s[3] {
                 let local = ((v - s[1]) / 0.025) as i64;
@@ -481,7 +525,10 @@ mod tests {
     #[test]
     fn tiling_sample_wraps() {
         let t = material_texture(
-            &MaterialSpec::Plain { color: [0.5, 0.5, 0.5], variation: 0.3 },
+            &MaterialSpec::Plain {
+                color: [0.5, 0.5, 0.5],
+                variation: 0.3,
+            },
             1,
             false,
         );

@@ -536,10 +536,13 @@ impl WorldDescription {
             return Err("camera: supersample 1..4 and |k1| <= 0.5 required".into());
         }
         let m = &self.mapping;
-        if !(positive(m.spacing_m) && positive(m.height_m) && positive(m.speed_mps))
-            || !(non_negative(m.pose_noise_m) && non_negative(m.pose_noise_deg))
-            || m.points_per_image == 0
-        {
+        let mapping_ok = positive(m.spacing_m)
+            && positive(m.height_m)
+            && positive(m.speed_mps)
+            && non_negative(m.pose_noise_m)
+            && non_negative(m.pose_noise_deg)
+            && m.points_per_image > 0;
+        if !mapping_ok {
             return Err("mapping: spacing, height, speed > 0, noise >= 0, points > 0".into());
         }
         Ok(())

@@ -165,16 +165,28 @@ impl Reconstruction {
     pub fn check_consistency(&self) -> std::result::Result<(), String> {
         for im in self.images.values() {
             if !self.cameras.contains_key(&im.camera_id) {
-                return Err(format!("image {} uses unknown camera {}", im.image_id, im.camera_id));
+                return Err(format!(
+                    "image {} uses unknown camera {}",
+                    im.image_id, im.camera_id
+                ));
             }
             for (k, p) in im.points2d.iter().enumerate() {
                 if let Some(id) = p.point3d_id {
                     let Some(pt) = self.points3d.get(&id) else {
-                        return Err(format!("image {} point {k} names unknown 3-D point {id}", im.image_id));
+                        return Err(format!(
+                            "image {} point {k} names unknown 3-D point {id}",
+                            im.image_id
+                        ));
                     };
-                    let back = TrackElement { image_id: im.image_id, point2d_idx: k as u32 };
+                    let back = TrackElement {
+                        image_id: im.image_id,
+                        point2d_idx: k as u32,
+                    };
                     if !pt.track.contains(&back) {
-                        return Err(format!("3-D point {id} does not list image {} point {k}", im.image_id));
+                        return Err(format!(
+                            "3-D point {id} does not list image {} point {k}",
+                            im.image_id
+                        ));
                     }
                 }
             }
@@ -207,7 +219,13 @@ mod tests {
         let mut r = Reconstruction::default();
         r.cameras.insert(
             1,
-            Camera { camera_id: 1, model: CameraModel::Pinhole, width: 640, height: 480, params: vec![500.0, 501.0, 320.0, 240.0] },
+            Camera {
+                camera_id: 1,
+                model: CameraModel::Pinhole,
+                width: 640,
+                height: 480,
+                params: vec![500.0, 501.0, 320.0, 240.0],
+            },
         );
         for id in 1..=2u32 {
             r.images.insert(
@@ -221,8 +239,14 @@ mod tests {
                     camera_id: 1,
                     name: format!("{id:05}.png"),
                     points2d: vec![
-                        Point2D { xy: [10.5, 20.25], point3d_id: Some(7) },
-                        Point2D { xy: [100.0, 200.0], point3d_id: None },
+                        Point2D {
+                            xy: [10.5, 20.25],
+                            point3d_id: Some(7),
+                        },
+                        Point2D {
+                            xy: [100.0, 200.0],
+                            point3d_id: None,
+                        },
                     ],
                 },
             );
@@ -235,8 +259,14 @@ mod tests {
                 rgb: [10, 20, 30],
                 error: 0.5,
                 track: vec![
-                    TrackElement { image_id: 1, point2d_idx: 0 },
-                    TrackElement { image_id: 2, point2d_idx: 0 },
+                    TrackElement {
+                        image_id: 1,
+                        point2d_idx: 0,
+                    },
+                    TrackElement {
+                        image_id: 2,
+                        point2d_idx: 0,
+                    },
                 ],
             },
         );

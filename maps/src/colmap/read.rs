@@ -26,8 +26,14 @@ fn data_lines(path: &Path) -> Result<Vec<(usize, String)>> {
 }
 
 fn parse_int<T: FromStr>(text: &str, path: &Path, line: usize, field: &str) -> Result<T> {
-    text.parse()
-        .map_err(|_| Error::parse(path, line, field, format!("`{text}` is not a valid integer")))
+    text.parse().map_err(|_| {
+        Error::parse(
+            path,
+            line,
+            field,
+            format!("`{text}` is not a valid integer"),
+        )
+    })
 }
 
 fn need(fields: &[&str], n: usize, path: &Path, line: usize, what: &str) -> Result<()> {
@@ -48,11 +54,20 @@ pub fn read_text_model(dir: &Path) -> Result<Reconstruction> {
     let mut model = Reconstruction::default();
 
     let path = dir.join("cameras.txt");
-    for (line, text) in data_lines(&path)?.into_iter().filter(|(_, t)| !t.is_empty()) {
+    for (line, text) in data_lines(&path)?
+        .into_iter()
+        .filter(|(_, t)| !t.is_empty())
+    {
         let f: Vec<&str> = text.split_whitespace().collect();
         need(&f, 4, &path, line, "camera")?;
-        let model_kind = CameraModel::from_name(f[1])
-            .ok_or_else(|| Error::parse(&path, line, "MODEL", format!("unsupported model `{}`", f[1])))?;
+        let model_kind = CameraModel::from_name(f[1]).ok_or_else(|| {
+            Error::parse(
+                &path,
+                line,
+                "MODEL",
+                format!("unsupported model `{}`", f[1]),
+            )
+        })?;
         let params = f[4..]
             .iter()
             .map(|v| parse_f64(v, &path, line, "PARAMS"))
@@ -62,7 +77,12 @@ pub fn read_text_model(dir: &Path) -> Result<Reconstruction> {
                 &path,
                 line,
                 "PARAMS",
-                format!("{} takes {} parameters, found {}", f[1], model_kind.num_params(), params.len()),
+                format!(
+                    "{} takes {} parameters, found {}",
+                    f[1],
+                    model_kind.num_params(),
+                    params.len()
+                ),
             ));
         }
         let cam = Camera {
@@ -89,7 +109,12 @@ pub fn read_text_model(dir: &Path) -> Result<Reconstruction> {
         let v = |i: usize, name: &str| parse_f64(f[i], &path, *line, name);
         let q = Quaternion::new(v(1, "QW")?, v(2, "QX")?, v(3, "QY")?, v(4, "QZ")?);
         if (q.norm() - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
-            return Err(Error::parse(&path, *line, "QW", "quaternion is not of unit norm"));
+            return Err(Error::parse(
+                &path,
+                *line,
+                "QW",
+                "quaternion is not of unit norm",
+            ));
         }
         let cam_from_world = Isometry3::from_parts(
             Translation3::new(v(5, "TX")?, v(6, "TY")?, v(7, "TZ")?),
@@ -104,13 +129,21 @@ pub fn read_text_model(dir: &Path) -> Result<Reconstruction> {
         };
         if let Some((pline, ptext)) = lines.get(k + 1) {
             let p: Vec<&str> = ptext.split_whitespace().collect();
-            if p.len() % 3 != 0 {
-                return Err(Error::parse(&path, *pline, "POINTS2D", "expected triples X Y POINT3D_ID"));
+            if !p.len().is_multiple_of(3) {
+                return Err(Error::parse(
+                    &path,
+                    *pline,
+                    "POINTS2D",
+                    "expected triples X Y POINT3D_ID",
+                ));
             }
             for c in p.chunks(3) {
                 let id: i64 = parse_int(c[2], &path, *pline, "POINT3D_ID")?;
                 image.points2d.push(Point2D {
-                    xy: [parse_f64(c[0], &path, *pline, "X")?, parse_f64(c[1], &path, *pline, "Y")?],
+                    xy: [
+                        parse_f64(c[0], &path, *pline, "X")?,
+                        parse_f64(c[1], &path, *pline, "Y")?,
+                    ],
                     point3d_id: (id >= 0).then_some(id as u64),
                 });
             }
@@ -120,11 +153,19 @@ pub fn read_text_model(dir: &Path) -> Result<Reconstruction> {
     }
 
     let path = dir.join("points3D.txt");
-    for (line, text) in data_lines(&path)?.into_iter().filter(|(_, t)| !t.is_empty()) {
+    for (line, text) in data_lines(&path)?
+        .into_iter()
+        .filter(|(_, t)| !t.is_empty())
+    {
         let f: Vec<&str> = text.split_whitespace().collect();
         need(&f, 8, &path, line, "point")?;
-        if (f.len() - 8) % 2 != 0 {
-            return Err(Error::parse(&path, line, "TRACK", "expected pairs IMAGE_ID POINT2D_IDX"));
+        if !(f.len() - 8).is_multiple_of(2) {
+            return Err(Error::parse(
+                &path,
+                line,
+                "TRACK",
+                "expected pairs IMAGE_ID POINT2D_IDX",
+            ));
         }
         let v = |i: usize, name: &str| parse_f64(f[i], &path, line, name);
         let track = f[8..]
@@ -149,6 +190,8 @@ pub fn read_text_model(dir: &Path) -> Result<Reconstruction> {
         };
         model.points3d.insert(p.point3d_id, p);
     }
-    model.check_consistency().map_err(|m| Error::invalid(dir, m))?;
+    model
+        .check_consistency()
+        .map_err(|m| Error::invalid(dir, m))?;
     Ok(model)
 }

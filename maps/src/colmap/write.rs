@@ -18,7 +18,15 @@ pub fn write_text_model(dir: &Path, model: &Reconstruction) -> Result<()> {
         writeln!(w, "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]").map_err(io)?;
         writeln!(w, "# Number of cameras: {}", model.cameras.len()).map_err(io)?;
         for c in model.cameras.values() {
-            write!(w, "{} {} {} {}", c.camera_id, c.model.name(), c.width, c.height).map_err(io)?;
+            write!(
+                w,
+                "{} {} {} {}",
+                c.camera_id,
+                c.model.name(),
+                c.width,
+                c.height
+            )
+            .map_err(io)?;
             for p in &c.params {
                 write!(w, " {p}").map_err(io)?;
             }
@@ -31,13 +39,22 @@ pub fn write_text_model(dir: &Path, model: &Reconstruction) -> Result<()> {
     let observations: usize = model
         .images
         .values()
-        .map(|im| im.points2d.iter().filter(|p| p.point3d_id.is_some()).count())
+        .map(|im| {
+            im.points2d
+                .iter()
+                .filter(|p| p.point3d_id.is_some())
+                .count()
+        })
         .sum();
     let mean_obs = observations as f64 / model.images.len().max(1) as f64;
     write_atomic(&path, |w| {
         let io = |e| Error::io(&path, e);
         writeln!(w, "# Image list with two lines of data per image:").map_err(io)?;
-        writeln!(w, "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME").map_err(io)?;
+        writeln!(
+            w,
+            "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME"
+        )
+        .map_err(io)?;
         writeln!(w, "#   POINTS2D[] as (X, Y, POINT3D_ID)").map_err(io)?;
         writeln!(
             w,
@@ -74,8 +91,11 @@ pub fn write_text_model(dir: &Path, model: &Reconstruction) -> Result<()> {
     write_atomic(&path, |w| {
         let io = |e| Error::io(&path, e);
         writeln!(w, "# 3D point list with one line of data per point:").map_err(io)?;
-        writeln!(w, "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)")
-            .map_err(io)?;
+        writeln!(
+            w,
+            "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)"
+        )
+        .map_err(io)?;
         writeln!(
             w,
             "# Number of points: {}, mean track length: {mean_track}",

@@ -1,0 +1,107 @@
+#!/usr/bin/env bash
+# Structure from motion with Debian's COLMAP (3.8, CPU only) on a folder of images:
+# feature extraction, matching, incremental mapping and text export.
+#
+#   scripts/colmap_sfm.sh IMAGES OUT
+#
+# Writes OUT/database.db, OUT/sparse/<k>/ (COLMAP's binary models) and OUT/model/
+# {cameras,images,points3D}.txt: the text export of the largest model (most registered
+# images). Environment (optional):
+#   MATCHER=exhaustive|sequential  default: exhaustive up to 150 images, else sequential
+#   CAMERA_MODEL=SIMPLE_RADIAL     COLMAP camera model; one camera is shared by all images
+#   THREADS=N                      default: all cores
+#   INIT_MIN_TRI_ANGLE=4, INIT_MIN_NUM_INLIERS=50   mapper initialisation (see below)
+# Headless: runs with QT_QPA_PLATFORM=offscreen.
+set -euo pipefail
+
+if [ $# -ne 2 ]; then
+  echo "usage: $0 IMAGES OUT" >&2
+  exit 2
+fi
+IMAGES=$1
+OUT=$2
+if [ ! -d "$IMAGES" ]; then
+  echo "error: image folder $IMAGES does not exist" >&2
+  exit 1
+fi
+if ! command -v colmap >/dev/null 2>&1; then
+  echo "error: colmap is not installed (scripts/setup.sh installs Debian's colmap)" >&2
+  exit 1
+fi
+export QT_QPA_PLATFORM=offscreen
+N_IMAGES=$(find "$IMAGES" -maxdepth 1 -type f \( -iname '*.png' -o -iname '*.jpg' -o -iname '*.jpeg' \) | wc -l)
+if [ "$N_IMAGES" -lt 2 ]; then
+  echo "error: $IMAGES holds $N_IMAGES images; SfM needs at least 2" >&2
+  exit 1
+fi
+THREADS=${THREADS:-$(nproc)}
+CAMERA_MODEL=${CAMERA_MODEL:-SIMPLE_RADIAL}
+if [ -z "${MATCHER:-}" ]; then
+  if [ "$N_IMAGES" -le 150 ]; then MATCHER=exhaustive; else MATCHER=sequential; fi
+fi
+
+mkdir -p "$OUT/sparse" "$OUT/model"
+DB="$OUT/database.db"
+rm -f "$DB"
+log() { echo "[colmap_sfm] $*" >&2; }
+# Runs a COLMAP step with its output in OUT/<name>.log; on failure shows the log's tail.
+run() {
+  local name=$1
+  shift
+  if ! colmap "$@" >"$OUT/$name.log" 2>&1; then
+    echo "error: colmap $1 failed (last lines of $OUT/$name.log):" >&2
+    tail -n 5 "$OUT/$name.log" >&2
+    exit 1
+  fi
+}
+
+log "feature extraction ($N_IMAGES images, $CAMERA_MODEL)"
+run feature_extractor feature_extractor \
+  --database_path "$DB" --image_path "$IMAGES" \
+  --ImageReader.single_camera 1 --ImageReader.camera_model "$CAMERA_MODEL" \
+  --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads "$THREADS"
+
+log "$MATCHER matching"
+case "$MATCHER" in
+  exhaustive)
+    run matcher exhaustive_matcher --database_path "$DB" \
+      --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" ;;
+  sequential)
+    run matcher sequential_matcher --database_path "$DB" --SequentialMatching.overlap 15 \
+      --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" ;;
+  *)
+    echo "error: MATCHER must be exhaustive or sequential, got $MATCHER" >&2
+    exit 1 ;;
+esac
+
+log "mapping"
+rm -rf "$OUT/sparse"/*
+# Initialisation relaxed for walking captures (forward motion, small baselines between
+# neighbouring frames, weak texture): COLMAP's defaults are 16 degrees and 100 inliers.
+run mapper mapper --database_path "$DB" --image_path "$IMAGES" --output_path "$OUT/sparse" \
+  --Mapper.num_threads "$THREADS" \
+  --Mapper.init_min_tri_angle "${INIT_MIN_TRI_ANGLE:-4}" \
+  --Mapper.init_min_num_inliers "${INIT_MIN_NUM_INLIERS:-50}" \
+  --Mapper.abs_pose_min_num_inliers 15
+
+best=""
+best_n=-1
+for model in "$OUT"/sparse/*/; do
+  [ -d "$model" ] || continue
+  tmp=$(mktemp -d)
+  colmap model_converter --input_path "$model" --output_path "$tmp" --output_type TXT >/dev/null 2>&1
+  n=$(sed -n 's/^# Number of images: \([0-9]*\).*/\1/p' "$tmp/images.txt")
+  if [ "$n" -gt "$best_n" ]; then
+    best_n=$n
+    best=$model
+    rm -rf "$OUT/model"
+    mv "$tmp" "$OUT/model"
+  else
+    rm -rf "$tmp"
+  fi
+done
+if [ -z "$best" ]; then
+  echo "error: COLMAP reconstructed no model (see $OUT/mapper.log)" >&2
+  exit 1
+fi
+log "registered $best_n of $N_IMAGES images (model $best); text export in $OUT/model"
