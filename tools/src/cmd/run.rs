@@ -367,7 +367,7 @@ fn run_fusion(
         micros.sort_by(f64::total_cmp);
         let median = micros.get(micros.len() / 2).copied().unwrap_or(0.0);
         eprintln!(
-            "fuse {}: {} states, {} fixes used, {} rejected by the kernel, median update {median:.1} us -> {}",
+            "fuse {}: {} states, {} fixes used, {} robust factors at zero weight, median update {median:.1} us -> {}",
             m.method.label(),
             m.smoothed.len(),
             m.fixes_used,
