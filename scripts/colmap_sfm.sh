@@ -78,11 +78,16 @@ log "mapping"
 rm -rf "$OUT/sparse"/*
 # Initialisation relaxed for walking captures (forward motion, small baselines between
 # neighbouring frames, weak texture): COLMAP's defaults are 16 degrees and 100 inliers.
+# Bundle adjustment capped at 20 global / 10 local iterations and run less often (every 40 %
+# growth instead of 10 %): on 66 images this takes the mapper from 5 min to 40 s on 2 cores
+# with the same registration.
 run mapper mapper --database_path "$DB" --image_path "$IMAGES" --output_path "$OUT/sparse" \
   --Mapper.num_threads "$THREADS" \
   --Mapper.init_min_tri_angle "${INIT_MIN_TRI_ANGLE:-4}" \
   --Mapper.init_min_num_inliers "${INIT_MIN_NUM_INLIERS:-50}" \
-  --Mapper.abs_pose_min_num_inliers 15
+  --Mapper.abs_pose_min_num_inliers 15 \
+  --Mapper.ba_global_max_num_iterations 20 --Mapper.ba_local_max_num_iterations 10 \
+  --Mapper.ba_global_images_ratio 1.4 --Mapper.ba_global_points_ratio 1.4
 
 best=""
 best_n=-1
