@@ -450,14 +450,14 @@ pub fn build_world(world: &WorldDescription, seed: u64) -> Result<BuiltWorld> {
 fn place_tags(world: &WorldDescription, scene: &Scene) -> Vec<PlacedTag> {
     let layout = &world.tags;
     let segs = segments(&world.route.points(), false);
-    let mut candidates: Vec<(Vector2<f64>, Vector2<f64>)> = Vec::new();
+    let mut candidates: Vec<(Vector2<f64>, Vector2<f64>, bool)> = Vec::new();
     if layout.spacing_m > 0.0 {
         let mut left = true;
         for seg in &segs {
             let mut s = layout.spacing_m / 2.0;
             while s < seg.2 - 1.0 {
                 let n = left_of(seg.1) * if left { 1.0 } else { -1.0 };
-                candidates.push((seg.0 + seg.1 * s, n));
+                candidates.push((seg.0 + seg.1 * s, n, true));
                 left = !left;
                 s += layout.spacing_m;
             }
@@ -472,21 +472,26 @@ fn place_tags(world: &WorldDescription, scene: &Scene) -> Vec<PlacedTag> {
             });
             if let Some(next) = next {
                 if seg.1.dot(&next.1) < 0.7 {
-                    candidates.push((seg.0 + seg.1 * seg.2, seg.1));
+                    candidates.push((seg.0 + seg.1 * seg.2, seg.1, false));
                 }
             }
         }
     }
     let mut tags: Vec<PlacedTag> = Vec::new();
-    for (p, dir) in candidates {
+    for (p, dir, sideways) in candidates {
         let o = Point3::new(p.x, p.y, layout.height_m);
-        let d = Vector3::new(dir.x, dir.y, 0.0);
-        let Some(hit) = scene.cast(&o, &d, layout.max_wall_distance_m, &[]) else {
+        let wall_hit = |dir: Vector2<f64>| {
+            let d = Vector3::new(dir.x, dir.y, 0.0);
+            scene
+                .cast(&o, &d, layout.max_wall_distance_m, &[])
+                .filter(|h| h.normal.z.abs() <= 0.1)
+                .map(|h| (d, h))
+        };
+        // A sideways tag goes on the other side when there is no wall in range.
+        let found = wall_hit(dir).or_else(|| if sideways { wall_hit(-dir) } else { None });
+        let Some((d, hit)) = found else {
             continue;
         };
-        if hit.normal.z.abs() > 0.1 {
-            continue;
-        }
         let center = o + d * hit.t;
         if tags.iter().any(|t| (t.center - center).norm() < 1.0) {
             continue;

@@ -30,7 +30,7 @@ use reloc_pdr_maps::colmap::{
 
 use super::camera::Intrinsics;
 use super::mapping::MappingFrame;
-use super::scene::Scene;
+use super::scene::{Quad, Scene};
 use super::world::MappingSpec;
 
 /// Smallest random scale of the COLMAP frame.
@@ -167,6 +167,7 @@ struct Candidate {
 fn visible(
     scene: &Scene,
     frame: &MappingFrame,
+    occluders: &[Quad],
     k: &Intrinsics,
     x: &Point3<f64>,
 ) -> Option<[f64; 2]> {
@@ -178,8 +179,7 @@ fn visible(
     let o = Point3::from(frame.world_from_cam.translation.vector);
     let dist = (x - o).norm();
     let d = (x - o) / dist;
-    let occluders = scene.occluder_quads(Some(frame.t));
-    let hit = scene.cast(&o, &d, dist + 1.0, &occluders)?;
+    let hit = scene.cast(&o, &d, dist + 1.0, occluders)?;
     (hit.is_static && (hit.t - dist).abs() < VISIBILITY_TOL_M + VISIBILITY_TOL_REL * dist)
         .then_some(uv)
 }
@@ -187,6 +187,7 @@ fn visible(
 fn candidates_of(
     scene: &Scene,
     frames: &[MappingFrame],
+    occluders_of: &[Vec<Quad>],
     i: usize,
     k: &Intrinsics,
     per_image: usize,
@@ -198,14 +199,14 @@ fn candidates_of(
     let cols = ((per_image as f64 / rows as f64).ceil() as usize).max(1);
     let frame = &frames[i];
     let o = Point3::from(frame.world_from_cam.translation.vector);
-    let occluders = scene.occluder_quads(Some(frame.t));
+    let occluders = &occluders_of[i];
     let mut out = Vec::new();
     for r in 0..rows {
         for c in 0..cols {
             let u = (c as f64 + rng.random_range(0.05..0.95)) * k.width as f64 / cols as f64;
             let v = (r as f64 + rng.random_range(0.05..0.95)) * k.height as f64 / rows as f64;
             let d = frame.world_from_cam.rotation * k.unproject(u, v);
-            let Some(hit) = scene.cast(&o, &d, MAX_POINT_DISTANCE_M, &occluders) else {
+            let Some(hit) = scene.cast(&o, &d, MAX_POINT_DISTANCE_M, occluders) else {
                 continue;
             };
             if !hit.is_static {
@@ -221,7 +222,7 @@ fn candidates_of(
                     if j == i {
                         Some((j, [u, v]))
                     } else {
-                        visible(scene, &frames[j], k, &x).map(|uv| (j, uv))
+                        visible(scene, &frames[j], &occluders_of[j], k, &x).map(|uv| (j, uv))
                     }
                 })
                 .collect();
@@ -284,9 +285,23 @@ pub fn export_mapping(
             },
         );
     }
+    let occluders_of: Vec<Vec<Quad>> = frames
+        .iter()
+        .map(|f| scene.occluder_quads(Some(f.t)))
+        .collect();
     let per_frame: Vec<Vec<Candidate>> = (0..frames.len())
         .into_par_iter()
-        .map(|i| candidates_of(scene, frames, i, k, spec.points_per_image, seed))
+        .map(|i| {
+            candidates_of(
+                scene,
+                frames,
+                &occluders_of,
+                i,
+                k,
+                spec.points_per_image,
+                seed,
+            )
+        })
         .collect();
     let mut next_id = 1u64;
     for cand in per_frame.into_iter().flatten() {

@@ -90,6 +90,8 @@ pub fn tag_texture(id: u32) -> Result<Texture> {
             })
             .collect(),
         mapping: Mapping::Stretch { nearest: true },
+        detail: 0.0,
+        detail_seed: 0,
     })
 }
 

@@ -46,7 +46,18 @@ pub struct Texture {
     pub texels: Vec<[u8; 4]>,
     /// Surface mapping.
     pub mapping: Mapping,
+    /// Amplitude of a non-periodic brightness modulation of tiling textures (0 = none): value
+    /// noise hashed on the surface coordinates, so no two places look exactly alike even though
+    /// the bitmap repeats (repeated texture tiles would give false feature matches).
+    pub detail: f64,
+    /// Seed of the modulation.
+    pub detail_seed: u64,
 }
+
+/// Cell sizes of the two octaves of the non-periodic modulation, metres.
+const DETAIL_CELLS_M: [f64; 2] = [0.45, 0.11];
+/// Weights of the two octaves.
+const DETAIL_WEIGHTS: [f64; 2] = [0.6, 0.4];
 
 impl Texture {
     fn new(width: usize, height: usize, mapping: Mapping) -> Self {
@@ -55,7 +66,18 @@ impl Texture {
             height,
             texels: vec![[0, 0, 0, 0]; width * height],
             mapping,
+            detail: 0.0,
+            detail_seed: 0,
         }
+    }
+
+    /// The non-periodic brightness factor at surface coordinates (metres).
+    fn detail_factor(&self, u: f64, v: f64) -> f64 {
+        let mut n = 0.0;
+        for (cell, w) in DETAIL_CELLS_M.iter().zip(DETAIL_WEIGHTS) {
+            n += w * (value_noise_free(u / cell, v / cell, self.detail_seed) - 0.5);
+        }
+        1.0 + 2.0 * self.detail * n
     }
 
     fn fill(&mut self, mut f: impl FnMut(usize, usize) -> ([f64; 3], f64)) {
@@ -103,6 +125,12 @@ impl Texture {
             let top = p00[k] as f64 * (1.0 - ax) + p10[k] as f64 * ax;
             let bottom = p01[k] as f64 * (1.0 - ax) + p11[k] as f64 * ax;
             *o = (top * (1.0 - ay) + bottom * ay) / 255.0;
+        }
+        if self.detail > 0.0 {
+            let f = self.detail_factor(u, v);
+            for o in out.iter_mut().take(3) {
+                *o *= f;
+            }
         }
         ([out[0], out[1], out[2]], out[3])
     }
@@ -155,6 +183,18 @@ fn value_noise(x: f64, y: f64, period: i64, seed: u64) -> f64 {
     top * (1.0 - sy) + bottom * sy
 }
 
+/// Non-periodic value noise in [0, 1) on a unit lattice (smoothstep interpolation).
+fn value_noise_free(x: f64, y: f64, seed: u64) -> f64 {
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let s = |t: f64| t * t * (3.0 - 2.0 * t);
+    let (sx, sy) = (s(fx), s(fy));
+    let (xi, yi) = (x0 as i64, y0 as i64);
+    let top = hash(xi, yi, seed) * (1.0 - sx) + hash(xi + 1, yi, seed) * sx;
+    let bottom = hash(xi, yi + 1, seed) * (1.0 - sx) + hash(xi + 1, yi + 1, seed) * sx;
+    top * (1.0 - sy) + bottom * sy
+}
+
 /// Fractal sum of `octaves` value-noise layers, base period `period`, in [0, 1).
 fn fbm(x: f64, y: f64, period: i64, octaves: u32, seed: u64) -> f64 {
     let (mut sum, mut amp, mut norm, mut p) = (0.0, 1.0, 0.0, period);
@@ -167,8 +207,22 @@ fn fbm(x: f64, y: f64, period: i64, octaves: u32, seed: u64) -> f64 {
     sum / norm
 }
 
+/// Amplitude of the non-periodic modulation of textured materials (plain walls use their own
+/// `variation`).
+const MATERIAL_DETAIL: f64 = 0.12;
+
 /// Builds the tiling texture of a material; `seed` varies the pattern.
 pub fn material_texture(spec: &MaterialSpec, seed: u64, night: bool) -> Texture {
+    let mut t = material_bitmap(spec, seed, night);
+    t.detail = match spec {
+        MaterialSpec::Plain { variation, .. } => 0.5 * variation,
+        _ => MATERIAL_DETAIL,
+    };
+    t.detail_seed = seed ^ 0xD1B5_4A32_D192_ED03;
+    t
+}
+
+fn material_bitmap(spec: &MaterialSpec, seed: u64, night: bool) -> Texture {
     let n = TILE_TEXELS;
     let uv = |x: usize, y: usize| (x as f64 / n as f64, y as f64 / n as f64);
     match spec {
@@ -523,19 +577,20 @@ mod tests {
     }
 
     #[test]
-    fn tiling_sample_wraps() {
-        let t = material_texture(
-            &MaterialSpec::Plain {
-                color: [0.5, 0.5, 0.5],
-                variation: 0.3,
-            },
-            1,
-            false,
-        );
-        let (a, _) = t.sample(0.3, 0.2);
-        let (b, _) = t.sample(0.3 + PLAIN_TILE_M, 0.2 - PLAIN_TILE_M);
+    fn tiling_sample_wraps_but_the_modulation_does_not_repeat() {
+        let spec = MaterialSpec::Plain {
+            color: [0.5, 0.5, 0.5],
+            variation: 0.3,
+        };
+        let bitmap = material_bitmap(&spec, 1, false);
+        let (a, _) = bitmap.sample(0.3, 0.2);
+        let (b, _) = bitmap.sample(0.3 + PLAIN_TILE_M, 0.2 - PLAIN_TILE_M);
         for k in 0..3 {
             assert!((a[k] - b[k]).abs() < 1e-3);
         }
+        let t = material_texture(&spec, 1, false);
+        let (a, _) = t.sample(0.3, 0.2);
+        let (b, _) = t.sample(0.3 + PLAIN_TILE_M, 0.2 - PLAIN_TILE_M);
+        assert!((a[0] - b[0]).abs() > 1e-3, "{a:?} {b:?}");
     }
 }
