@@ -57,12 +57,23 @@ fn umeyama_recovers_a_known_similarity() {
 fn colmap_sfm_registers_tiny_and_matches_ground_truth() {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/colmap_sfm.sh");
     let have_colmap = Command::new("colmap").arg("-h").output().is_ok();
-    assert!(have_colmap, "colmap is not installed: run scripts/setup.sh (installs Debian's colmap)");
+    assert!(
+        have_colmap,
+        "colmap is not installed: run scripts/setup.sh (installs Debian's colmap)"
+    );
     let dir = tempfile::tempdir().expect("tmp");
     let root = dir.path().join("tiny");
     let world = WorldDescription::builtin("tiny").expect("tiny");
-    simulate(&world, &SimulateOptions { seed: 3, size: None, out: root.clone() }, &NoProgress)
-        .expect("simulate tiny");
+    simulate(
+        &world,
+        &SimulateOptions {
+            seed: 3,
+            size: None,
+            out: root.clone(),
+        },
+        &NoProgress,
+    )
+    .expect("simulate tiny");
     let out = dir.path().join("sfm");
     let status = Command::new("bash")
         .arg(&script)
@@ -75,13 +86,25 @@ fn colmap_sfm_registers_tiny_and_matches_ground_truth() {
     let gt = read_tum(&root.join("mapping/groundtruth.tum")).expect("gt");
     let (mut src, mut dst) = (Vec::new(), Vec::new());
     for im in model.images.values() {
-        let idx: usize = im.name.trim_end_matches(".png").parse().expect("image name");
+        let idx: usize = im
+            .name
+            .trim_end_matches(".png")
+            .parse()
+            .expect("image name");
         src.push(im.center());
         dst.push(Point3::from(gt[idx].position));
     }
     let registered = src.len();
-    println!("COLMAP registered {registered} of {} tiny mapping images, {} points", gt.len(), model.points3d.len());
-    assert!(registered as f64 >= 0.9 * gt.len() as f64, "only {registered} of {} registered", gt.len());
+    println!(
+        "COLMAP registered {registered} of {} tiny mapping images, {} points",
+        gt.len(),
+        model.points3d.len()
+    );
+    assert!(
+        registered as f64 >= 0.9 * gt.len() as f64,
+        "only {registered} of {} registered",
+        gt.len()
+    );
     let (s, r, t) = umeyama(&src, &dst);
     let errors: Vec<f64> = src
         .iter()
@@ -91,5 +114,8 @@ fn colmap_sfm_registers_tiny_and_matches_ground_truth() {
     let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
     let max = errors.iter().cloned().fold(0.0, f64::max);
     println!("camera centres after a Sim(3) fit: RMSE {rmse:.3} m, max {max:.3} m (scale {s:.4})");
-    assert!(rmse < 0.15, "camera-centre RMSE {rmse} m after the similarity fit");
+    assert!(
+        rmse < 0.15,
+        "camera-centre RMSE {rmse} m after the similarity fit"
+    );
 }

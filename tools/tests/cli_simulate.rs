@@ -19,15 +19,32 @@ fn stderr(o: &Output) -> String {
 fn tiny_at_a_small_size_writes_the_scenario() {
     let dir = tempfile::tempdir().expect("tmp");
     let out = dir.path().join("tiny");
-    let o = run(&["simulate", "--scenario", "tiny", "--seed", "2", "--size", "96x72", "--out", out.to_str().expect("utf8")]);
+    let o = run(&[
+        "simulate",
+        "--scenario",
+        "tiny",
+        "--seed",
+        "2",
+        "--size",
+        "96x72",
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
     assert!(o.status.success(), "simulate failed: {}", stderr(&o));
     let summary = String::from_utf8_lossy(&o.stdout);
     assert!(summary.contains("mapping images"), "{summary}");
-    for f in ["scenario.json", "world/tags.csv", "query/imu.csv", "query/images.csv", "mapping/colmap/images.txt"] {
+    for f in [
+        "scenario.json",
+        "world/tags.csv",
+        "query/imu.csv",
+        "query/images.csv",
+        "mapping/colmap/images.txt",
+    ] {
         assert!(out.join(f).is_file(), "missing {f}");
     }
     let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("scenario.json")).expect("json")).expect("parse");
+        serde_json::from_str(&std::fs::read_to_string(out.join("scenario.json")).expect("json"))
+            .expect("parse");
     assert_eq!(json["intrinsics"]["width"], 96);
     assert_eq!(json["seed"], 2);
 }
@@ -35,7 +52,14 @@ fn tiny_at_a_small_size_writes_the_scenario() {
 #[test]
 fn print_world_round_trips_through_world_file() {
     let dir = tempfile::tempdir().expect("tmp");
-    let o = run(&["simulate", "--scenario", "tiny", "--out", "unused", "--print-world"]);
+    let o = run(&[
+        "simulate",
+        "--scenario",
+        "tiny",
+        "--out",
+        "unused",
+        "--print-world",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let world_file = dir.path().join("my_world.json");
     std::fs::write(&world_file, &o.stdout).expect("write world");
@@ -55,7 +79,12 @@ fn print_world_round_trips_through_world_file() {
 
 fn assert_fails_without_output(args: &[&str], out: &Path, expect: &str) {
     let o = run(args);
-    assert_eq!(o.status.code(), Some(1), "expected exit code 1: {}", stderr(&o));
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "expected exit code 1: {}",
+        stderr(&o)
+    );
     let err = stderr(&o);
     assert!(err.contains(expect), "stderr `{err}` lacks `{expect}`");
     assert!(!out.exists(), "output folder created on failure");
@@ -66,14 +95,46 @@ fn bad_input_fails_clearly_and_writes_nothing() {
     let dir = tempfile::tempdir().expect("tmp");
     let out = dir.path().join("never");
     let out_s = out.to_str().expect("utf8");
-    assert_fails_without_output(&["simulate", "--scenario", "moon", "--out", out_s], &out, "unknown scenario `moon`");
+    assert_fails_without_output(
+        &["simulate", "--scenario", "moon", "--out", out_s],
+        &out,
+        "unknown scenario `moon`",
+    );
     let missing = dir.path().join("missing.json");
-    assert_fails_without_output(&["simulate", "--world", missing.to_str().expect("utf8"), "--out", out_s], &out, "missing.json");
+    assert_fails_without_output(
+        &[
+            "simulate",
+            "--world",
+            missing.to_str().expect("utf8"),
+            "--out",
+            out_s,
+        ],
+        &out,
+        "missing.json",
+    );
     let bad = dir.path().join("bad.json");
     std::fs::write(&bad, "{\n  \"name\": \"x\",\n  \"route\": 5\n}\n").expect("write");
-    assert_fails_without_output(&["simulate", "--world", bad.to_str().expect("utf8"), "--out", out_s], &out, "line 3");
+    assert_fails_without_output(
+        &[
+            "simulate",
+            "--world",
+            bad.to_str().expect("utf8"),
+            "--out",
+            out_s,
+        ],
+        &out,
+        "line 3",
+    );
     assert_fails_without_output(&["simulate", "--out", out_s], &out, "--scenario");
-    let o = run(&["simulate", "--scenario", "tiny", "--size", "10x5000", "--out", out_s]);
+    let o = run(&[
+        "simulate",
+        "--scenario",
+        "tiny",
+        "--size",
+        "10x5000",
+        "--out",
+        out_s,
+    ]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("16..=8192"), "{}", stderr(&o));
     assert!(!out.exists());

@@ -433,12 +433,7 @@ pub fn build_world(world: &WorldDescription, seed: u64) -> Result<BuiltWorld> {
     for t in &tags {
         textures.push(tag_texture(t.id)?);
         let (origin, r, u) = t.bitmap_quad();
-        let q = Quad::new(
-            origin + t.normal * TAG_OFFSET_M,
-            r,
-            u,
-            (textures.len() - 1) as u32,
-        );
+        let q = Quad::new(origin, r, u, (textures.len() - 1) as u32);
         prims.push(Prim::Quad(q));
     }
     let scene = Scene::new(prims, textures, lamps, occluders, ground, ceiling);
@@ -492,7 +487,8 @@ fn place_tags(world: &WorldDescription, scene: &Scene) -> Vec<PlacedTag> {
         let Some((d, hit)) = found else {
             continue;
         };
-        let center = o + d * hit.t;
+        // The surveyed centre is where the tag is drawn: on top of the wall and its posters.
+        let center = o + d * hit.t + hit.normal * TAG_OFFSET_M;
         if tags.iter().any(|t| (t.center - center).norm() < 1.0) {
             continue;
         }

@@ -3,9 +3,10 @@
 //! from 30 Hz video).
 //!
 //! Path: the route polyline with each corner replaced by a circular arc of radius
-//! [`MAPPING_TURN_RADIUS_M`] (less where the legs are short), walked at constant speed; the
+//! [`MAPPING_TURN_RADIUS_M`] (less where the legs are short), walked at `speed_mps` but slowed
+//! on the arcs to turn at most [`MAX_YAW_RATE_RAD_S`]; the
 //! camera looks along the path tangent, `tilt_deg` below the horizon, at `height_m`.
-//! The frame time is arc length / speed (stops are not part of the mapping capture). Frames
+//! Stops are not part of the mapping capture. Frames
 //! are key frames: a new one after `spacing_m` of travel or [`MAX_YAW_STEP_DEG`] of turning.
 
 use nalgebra::{Isometry3, Point3, Vector2};
@@ -15,6 +16,8 @@ use super::world::{MappingSpec, Route};
 
 /// Radius of the rounded corners of the mapping path, metres.
 pub const MAPPING_TURN_RADIUS_M: f64 = 0.8;
+/// Largest turning rate of the mapping camera, rad/s (the mapper slows down on turns).
+pub const MAX_YAW_RATE_RAD_S: f64 = 0.6;
 /// Largest heading change between two mapping frames, degrees.
 pub const MAX_YAW_STEP_DEG: f64 = 15.0;
 /// Arc-length resolution of the frame selection, metres.
@@ -132,9 +135,47 @@ impl MappingPath {
         self.length
     }
 
-    /// Camera pose at time `t` (clamped to the capture).
-    pub fn world_from_cam_at(&self, t: f64) -> Isometry3<f64> {
-        let mut s = (t * self.spec.speed_mps).clamp(0.0, self.length);
+    /// Mapper speed on a piece: the walking speed, slowed on turns so that the camera turns at
+    /// most [`MAX_YAW_RATE_RAD_S`].
+    fn speed_on(&self, p: &Piece) -> f64 {
+        match *p {
+            Piece::Line { .. } => self.spec.speed_mps,
+            Piece::Arc { radius, .. } => self.spec.speed_mps.min(MAX_YAW_RATE_RAD_S * radius),
+        }
+    }
+
+    /// Arc length reached at time `t` (clamped to the capture).
+    fn arc_at_time(&self, t: f64) -> f64 {
+        let (mut s, mut rest) = (0.0, t.max(0.0));
+        for p in &self.pieces {
+            let v = self.speed_on(p);
+            let duration = p.len() / v;
+            if rest <= duration {
+                return s + rest * v;
+            }
+            rest -= duration;
+            s += p.len();
+        }
+        self.length
+    }
+
+    /// Time at which arc length `s` is reached.
+    fn time_at_arc(&self, s: f64) -> f64 {
+        let (mut t, mut rest) = (0.0, s.clamp(0.0, self.length));
+        for p in &self.pieces {
+            let v = self.speed_on(p);
+            if rest <= p.len() {
+                return t + rest / v;
+            }
+            rest -= p.len();
+            t += p.len() / v;
+        }
+        t
+    }
+
+    /// Camera pose at arc length `s`.
+    fn pose_at_arc(&self, s: f64) -> Isometry3<f64> {
+        let mut s = s.clamp(0.0, self.length);
         let mut last = (Vector2::zeros(), 0.0);
         for p in &self.pieces {
             if s <= p.len() {
@@ -152,21 +193,23 @@ impl MappingPath {
         )
     }
 
+    /// Camera pose at time `t` (clamped to the capture).
+    pub fn world_from_cam_at(&self, t: f64) -> Isometry3<f64> {
+        self.pose_at_arc(self.arc_at_time(t))
+    }
+
     /// Heading (rad) at arc length `s`.
     fn yaw_at(&self, s: f64) -> f64 {
-        let r = self.world_from_cam_at(s / self.spec.speed_mps).rotation * nalgebra::Vector3::z();
+        let r = self.pose_at_arc(s).rotation * nalgebra::Vector3::z();
         r.y.atan2(r.x)
     }
 
     /// The frames: a new frame once the camera has moved `spacing_m` or turned
     /// [`MAX_YAW_STEP_DEG`] since the last one (key-frame selection of a video).
     pub fn frames(&self) -> Vec<MappingFrame> {
-        let frame = |s: f64| {
-            let t = s / self.spec.speed_mps;
-            MappingFrame {
-                t,
-                world_from_cam: self.world_from_cam_at(t),
-            }
+        let frame = |s: f64| MappingFrame {
+            t: self.time_at_arc(s),
+            world_from_cam: self.pose_at_arc(s),
         };
         let mut out = vec![frame(0.0)];
         let (mut last_s, mut last_yaw) = (0.0, self.yaw_at(0.0));
@@ -240,7 +283,14 @@ mod tests {
             );
         }
         // Halfway up the second leg the camera looks along +y.
-        let mid = path.world_from_cam_at(10.0 - r + std::f64::consts::FRAC_PI_2 * r + 5.0 - r);
+        let s_mid = 10.0 - r + std::f64::consts::FRAC_PI_2 * r + 5.0 - r;
+        let mid = path.pose_at_arc(s_mid);
+        // Time runs slower on the arc: 0.6 rad/s at 0.8 m radius is 0.48 m/s.
+        let t_mid = path.time_at_arc(s_mid);
+        let expect_t = (s_mid - std::f64::consts::FRAC_PI_2 * r) / 1.0
+            + std::f64::consts::FRAC_PI_2 * r / (MAX_YAW_RATE_RAD_S * r);
+        assert!((t_mid - expect_t).abs() < 1e-9, "{t_mid} vs {expect_t}");
+        assert!((path.arc_at_time(t_mid) - s_mid).abs() < 1e-9);
         let fwd = mid.rotation * Vector3::z();
         assert!((fwd - Vector3::y()).norm() < 1e-9, "{fwd}");
         assert!((mid.translation.vector - Vector3::new(10.0, 5.0, 1.4)).norm() < 1e-9);
