@@ -28,6 +28,9 @@ const PERSON_SIZE: [f64; 3] = [0.3, 0.5, 1.75];
 const CAR_SIZE: [f64; 3] = [4.2, 1.8, 1.5];
 /// Ratio of lamp intensity to the irradiance where its range ends.
 const LAMP_CUTOFF: f64 = 0.03;
+/// Buildings of a street row stop this far from the ends of each leg, metres (on the inside
+/// of a turn the rows of two legs then meet, on the outside they leave an open corner).
+const BUILDING_CORNER_MARGIN_M: f64 = 2.0;
 /// Least free space between a street item and the facade behind it, metres.
 const FACADE_CLEARANCE_M: f64 = 0.5;
 
@@ -281,7 +284,7 @@ fn build_street(b: &mut Builder, st: &Street) {
         let yaw = seg.1.y.atan2(seg.1.x);
         for (side, facade_m) in [(1.0, st.left_facade_m), (-1.0, st.right_facade_m)] {
             let n = left_of(seg.1) * side;
-            let margin = facade_m + st.building_depth_m;
+            let margin = BUILDING_CORNER_MARGIN_M;
             let mut s = margin;
             while s < seg.2 - margin {
                 let len = b
