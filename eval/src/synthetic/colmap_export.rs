@@ -355,9 +355,11 @@ mod tests {
         let x = Point3::new(1.0, -2.0, 0.5);
         let back = sim.apply(&sim.inverse().apply(&x));
         assert!((back - x).norm() < 1e-9);
-        let world_from_cam = Isometry3::from_parts(
-            Translation3::new(3.0, 1.0, 1.4),
-            UnitQuaternion::from_euler_angles(0.2, -0.1, 1.0),
+        // A camera at (3, 1, 1.4) looking towards the test point (6, 2, 1), tilted a little.
+        let world_from_cam = crate::synthetic::camera::world_from_cam_looking(
+            Point3::new(3.0, 1.0, 1.4),
+            (1.0f64).atan2(3.0) + 0.1,
+            0.15,
         );
         let k = Intrinsics::from_hfov(640, 480, 60.0, 0.0);
         let p_world = Point3::new(6.0, 2.0, 1.0);
