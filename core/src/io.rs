@@ -55,6 +55,36 @@ pub fn open(path: &Path) -> Result<File> {
     File::open(path).map_err(|e| Error::io(path, e))
 }
 
+/// Opens a CSV file whose header must be exactly `expected` (names trimmed), for readers of
+/// the project's fixed-layout CSVs. Rows may have any field count: callers check it per line.
+///
+/// # Errors
+/// [`Error::Io`] when the file cannot be opened, [`Error::Parse`] on line 1 for a header that
+/// differs from `expected`.
+pub fn csv_with_header(path: &Path, expected: &[&str]) -> Result<csv::Reader<File>> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .flexible(true)
+        .from_reader(open(path)?);
+    let header = rdr
+        .headers()
+        .map_err(|e| Error::parse(path, 1, "header", e.to_string()))?;
+    let names: Vec<&str> = header.iter().map(str::trim).collect();
+    if names != expected {
+        return Err(Error::parse(
+            path,
+            1,
+            "header",
+            format!(
+                "expected `{}`, got `{}`",
+                expected.join(","),
+                names.join(",")
+            ),
+        ));
+    }
+    Ok(rdr)
+}
+
 /// Parses one numeric field, rejecting NaN and infinities, with an error naming file, line and
 /// field.
 ///
@@ -106,6 +136,19 @@ mod tests {
         })
         .unwrap();
         assert_eq!(std::fs::read(&target).unwrap(), b"x");
+    }
+
+    #[test]
+    fn csv_header_must_match() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("h.csv");
+        std::fs::write(&p, "a, b\n1,2\n").unwrap();
+        assert!(csv_with_header(&p, &["a", "b"]).is_ok());
+        let e = csv_with_header(&p, &["a", "c"]).unwrap_err().to_string();
+        assert!(
+            e.contains(":1:") && e.contains("expected `a,c`, got `a,b`"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -449,15 +449,7 @@ fn calibrated_humolire_k(dir: &Path) -> f64 {
     let reference = read_humolire(dir).unwrap();
     let config = PdrConfig::default();
     let steps = run_pdr(&config, &recording).unwrap();
-    let segments: Vec<PathSegment> = reference
-        .points
-        .windows(2)
-        .map(|w| PathSegment {
-            t_start: w[0].t,
-            t_end: w[1].t,
-            length: (w[1].x - w[0].x).hypot(w[1].y - w[0].y),
-        })
-        .collect();
+    let segments = reference.path_segments();
     calibrate_k(&steps, config.step_length.k, &segments)
         .unwrap()
         .k

@@ -17,7 +17,7 @@ use std::io::Write;
 use std::path::Path;
 
 use super::robust::{Kernel, KernelKind};
-use crate::io::{open, parse_f64, write_atomic};
+use crate::io::{csv_with_header, parse_f64, write_atomic};
 use crate::{Error, Result};
 
 /// Header of the factor log.
@@ -121,23 +121,7 @@ fn parse_sigma(text: &str, path: &Path, line: usize, field: &str) -> Result<f64>
 /// [`Error::Parse`] naming line and field for a malformed row; [`Error::Invalid`] for a log
 /// without rows.
 pub fn read_factor_log(path: &Path) -> Result<Vec<LogRow>> {
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .flexible(true)
-        .from_reader(open(path)?);
-    let header = rdr
-        .headers()
-        .map_err(|e| Error::parse(path, 1, "header", e.to_string()))?
-        .clone();
-    let names: Vec<&str> = header.iter().map(str::trim).collect();
-    if names != FACTOR_LOG_HEADER {
-        return Err(Error::parse(
-            path,
-            1,
-            "header",
-            format!("expected `{}`", FACTOR_LOG_HEADER.join(",")),
-        ));
-    }
+    let mut rdr = csv_with_header(path, &FACTOR_LOG_HEADER)?;
     let mut rows = Vec::new();
     for (n, rec) in rdr.records().enumerate() {
         let line = n + 2;

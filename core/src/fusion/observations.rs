@@ -19,7 +19,7 @@ use std::path::Path;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-use crate::io::open;
+use crate::io::csv_with_header;
 use crate::{Error, Result};
 
 /// Header of the observations CSV.
@@ -89,27 +89,7 @@ pub fn level_camera(yaw: f64) -> UnitQuaternion<f64> {
 /// # Errors
 /// [`Error::Io`] when unreadable, [`Error::Parse`] for a malformed row or header.
 pub fn read_observations(path: &Path) -> Result<Observations> {
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .flexible(true)
-        .from_reader(open(path)?);
-    let header = rdr
-        .headers()
-        .map_err(|e| Error::parse(path, 1, "header", e.to_string()))?
-        .clone();
-    let names: Vec<&str> = header.iter().map(str::trim).collect();
-    if names != OBSERVATIONS_HEADER {
-        return Err(Error::parse(
-            path,
-            1,
-            "header",
-            format!(
-                "expected `{}`, got `{}`",
-                OBSERVATIONS_HEADER.join(","),
-                names.join(",")
-            ),
-        ));
-    }
+    let mut rdr = csv_with_header(path, &OBSERVATIONS_HEADER)?;
     let mut fixes = Vec::new();
     let mut dropped = Vec::new();
     let mut last_t = f64::NEG_INFINITY;

@@ -13,6 +13,7 @@ use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
+use reloc_pdr_core::pdr::PathSegment;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{EvalError, Result};
@@ -113,6 +114,19 @@ pub struct Reference {
 }
 
 impl Reference {
+    /// The known path as the segments between consecutive reference points, for calibrating the
+    /// step-length coefficient on a walk of known length.
+    pub fn path_segments(&self) -> Vec<PathSegment> {
+        self.points
+            .windows(2)
+            .map(|w| PathSegment {
+                t_start: w[0].t,
+                t_end: w[1].t,
+                length: (w[1].x - w[0].x).hypot(w[1].y - w[0].y),
+            })
+            .collect()
+    }
+
     /// Builds a reference from points in time order, computing the loop flag.
     ///
     /// # Errors

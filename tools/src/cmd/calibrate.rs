@@ -99,15 +99,7 @@ fn known_path(reference: &Reference) -> Result<Vec<PathSegment>> {
             reference.format.name()
         );
     }
-    let segments: Vec<PathSegment> = reference
-        .points
-        .windows(2)
-        .map(|w| PathSegment {
-            t_start: w[0].t,
-            t_end: w[1].t,
-            length: (w[1].x - w[0].x).hypot(w[1].y - w[0].y),
-        })
-        .collect();
+    let segments = reference.path_segments();
     if segments.iter().map(|s| s.length).sum::<f64>() <= 0.0 {
         bail!(
             "{}: the known path has zero length",
