@@ -24,8 +24,8 @@ pub struct Args {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Output folder.
-    #[arg(long)]
-    out: PathBuf,
+    #[arg(long, required_unless_present = "print_world")]
+    out: Option<PathBuf>,
     /// Image size WIDTHxHEIGHT (default: the world's camera, e.g. 640x480; the paper: 600x800).
     #[arg(long, value_parser = parse_size)]
     size: Option<(u32, u32)>,
@@ -98,10 +98,11 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         );
         return Ok(());
     }
+    let out = args.out.context("--out is required")?;
     let options = SimulateOptions {
         seed: args.seed,
         size: args.size,
-        out: args.out.clone(),
+        out: out.clone(),
     };
     let started = Instant::now();
     let bars = Bars {
@@ -111,7 +112,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         format!(
             "generating scenario `{}` into {}",
             world.name,
-            args.out.display()
+            out.display()
         )
     })?;
     if let Ok(mut b) = bars.bar.lock() {
