@@ -14,20 +14,11 @@
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 
+use reloc_pdr_core::imu::OXFORD_WALK_COLUMNS;
 use reloc_pdr_core::io::open;
 
 use crate::error::{EvalError, Result};
 
-/// Columns of an Oxford user walk CSV.
-const OXFORD_WALK_FIELDS: [&str; 7] = [
-    "timestamp_ns",
-    "accx",
-    "accy",
-    "accz",
-    "steps_app",
-    "steps_groundtruth",
-    "steps_hw",
-];
 /// Index of `steps_groundtruth`.
 const GROUNDTRUTH_COLUMN: usize = 5;
 /// Columns of a foot-switch file.
@@ -76,9 +67,9 @@ fn integer(text: &str, path: &Path, line: usize, field: &str) -> Result<i64> {
 /// # Errors
 /// Parse errors naming line and field; `Invalid` for an empty file or a count that decreases.
 pub fn read_oxford_step_count(path: &Path) -> Result<u64> {
-    let field = OXFORD_WALK_FIELDS[GROUNDTRUTH_COLUMN];
+    let field = OXFORD_WALK_COLUMNS[GROUNDTRUTH_COLUMN];
     let mut last = 0;
-    for (line, cols) in rows(path, &OXFORD_WALK_FIELDS)? {
+    for (line, cols) in rows(path, &OXFORD_WALK_COLUMNS)? {
         let count = integer(&cols[GROUNDTRUTH_COLUMN], path, line, field)?;
         if count < last {
             return Err(EvalError::parse(

@@ -37,6 +37,7 @@ mod text;
 pub use detect::{detect_format, ImuFormat, UnknownImuFormat};
 pub use raw::{RawImu, RawSample};
 pub use read_csv::{write_imu_csv, CSV_HEADER};
+pub use read_oxford::OXFORD_WALK_COLUMNS;
 pub use resample::{resample, ResampleConfig, DEFAULT_RATE_HZ};
 
 /// One IMU sample: time, specific force (including gravity) and angular rate, phone axes.

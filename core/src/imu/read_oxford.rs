@@ -33,17 +33,20 @@ struct Layout {
     acc: [usize; 3],
 }
 
+/// Columns of an Oxford user-walk CSV (header-less; the step columns are cumulative counts).
+pub const OXFORD_WALK_COLUMNS: [&str; 7] = [
+    "timestamp_ns",
+    "accx",
+    "accy",
+    "accz",
+    "steps_app",
+    "steps_groundtruth",
+    "steps_hw",
+];
+
 /// The user-walk layout (7 columns).
 const WALK: Layout = Layout {
-    columns: &[
-        "timestamp_ns",
-        "accx",
-        "accy",
-        "accz",
-        "steps_app",
-        "steps_groundtruth",
-        "steps_hw",
-    ],
+    columns: &OXFORD_WALK_COLUMNS,
     acc: [1, 2, 3],
 };
 /// The optimisation-folder layout (5 columns).
