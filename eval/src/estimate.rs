@@ -5,7 +5,7 @@ use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
-use reloc_pdr_core::trajectory::{read_trajectory_csv, read_tum};
+use reloc_pdr_core::trajectory::{read_trajectory_csv, read_tum, Step};
 
 use crate::error::{EvalError, Result};
 
@@ -66,6 +66,35 @@ pub fn path_length(points: impl IntoIterator<Item = Vector3<f64>>) -> f64 {
     total
 }
 
+impl Estimate {
+    /// A per-step trajectory (as written by `reloc-pdr run`) as an estimate. Its origin, the
+    /// position before the first step, is the first row minus that row's step vector.
+    pub fn from_steps(label: String, source: &Path, steps: &[Step]) -> Estimate {
+        let origin = steps.first().map(|s| {
+            Vector3::new(
+                s.x - s.step_length * s.heading.cos(),
+                s.y - s.step_length * s.heading.sin(),
+                0.0,
+            )
+        });
+        let points = steps
+            .iter()
+            .map(|s| EstimatePoint {
+                t: s.t,
+                position: Vector3::new(s.x, s.y, 0.0),
+                step: s.step,
+            })
+            .collect();
+        Estimate {
+            label,
+            source: source.to_path_buf(),
+            format: EstimateFormat::TrajectoryCsv,
+            points,
+            origin,
+        }
+    }
+}
+
 /// The default label of an estimate: its file stem.
 pub fn default_label(path: &Path) -> String {
     path.file_stem()
@@ -103,23 +132,8 @@ pub fn load_estimate(path: &Path, label: Option<String>) -> Result<Estimate> {
     let format = detect_estimate_format(path)?;
     let (points, origin) = match format {
         EstimateFormat::TrajectoryCsv => {
-            let steps = read_trajectory_csv(path)?;
-            let origin = steps.first().map(|s| {
-                Vector3::new(
-                    s.x - s.step_length * s.heading.cos(),
-                    s.y - s.step_length * s.heading.sin(),
-                    0.0,
-                )
-            });
-            let points = steps
-                .iter()
-                .map(|s| EstimatePoint {
-                    t: s.t,
-                    position: Vector3::new(s.x, s.y, 0.0),
-                    step: s.step,
-                })
-                .collect();
-            (points, origin)
+            let estimate = Estimate::from_steps(String::new(), path, &read_trajectory_csv(path)?);
+            (estimate.points, estimate.origin)
         }
         EstimateFormat::Tum => {
             let points = read_tum(path)?

@@ -14,7 +14,7 @@ use reloc_pdr_core::pdr::{calibrate_k, run_pdr, PathSegment, PdrConfig};
 use reloc_pdr_core::shared_data::shared_path;
 use reloc_pdr_core::Step;
 use reloc_pdr_eval::align::AlignMode;
-use reloc_pdr_eval::estimate::{Estimate, EstimateFormat, EstimatePoint};
+use reloc_pdr_eval::estimate::Estimate;
 use reloc_pdr_eval::evaluate::{evaluate, EstimateResult, EvalConfig};
 use reloc_pdr_eval::reference::{read_humolire, RefPoint, Reference, ReferenceFormat};
 use reloc_pdr_eval::synthetic::imu_model::{ImuErrorConfig, STANDARD_GRAVITY};
@@ -371,21 +371,7 @@ fn synthetic_gait_is_of_the_same_order_as_the_real_humolire_walk() {
 
 /// A PDR trajectory as an evaluation estimate (PDR starts at its origin before the first step).
 fn estimate_of(steps: &[Step], label: &str) -> Estimate {
-    let points = steps
-        .iter()
-        .map(|s| EstimatePoint {
-            t: s.t,
-            position: Vector3::new(s.x, s.y, 0.0),
-            step: s.step,
-        })
-        .collect();
-    Estimate {
-        label: label.into(),
-        source: PathBuf::from(label),
-        format: EstimateFormat::TrajectoryCsv,
-        points,
-        origin: Some(Vector3::zeros()),
-    }
+    Estimate::from_steps(label.into(), Path::new(label), steps)
 }
 
 /// Evaluation against markers with the `start` alignment (position at the start, heading from
