@@ -104,6 +104,18 @@ pub struct MethodRunner {
     pub dropped_before_frame: usize,
 }
 
+/// Records a position fix of the paper graph as a `prior2` row of the factor log, if one is kept.
+fn log_position_fix(log: &mut Option<Vec<LogRow>>, node: usize, fix: &PositionFix) {
+    if let Some(log) = log {
+        log.push(LogRow::Prior2 {
+            i: node,
+            z: fix.z,
+            sigma: fix.sigma,
+            kernel: fix.kernel,
+        });
+    }
+}
+
 impl MethodRunner {
     /// A runner; `record_log` keeps the factor log (paper model only).
     ///
@@ -231,14 +243,7 @@ impl MethodRunner {
                     }
                 }
                 s.add_unary(k, prior)?;
-                if let Some(log) = &mut self.log {
-                    log.push(LogRow::Prior2 {
-                        i: k,
-                        z: prior.z,
-                        sigma: prior.sigma,
-                        kernel: prior.kernel,
-                    });
-                }
+                log_position_fix(&mut self.log, k, &prior);
             }
             Backend::Heading(s) => {
                 s.push_first(SVector::<f64, 3>::new(p[0][0], p[0][1], 0.0))?;
@@ -322,14 +327,7 @@ impl MethodRunner {
             Backend::Dw => {}
             Backend::Paper(s) => {
                 s.add_unary(node, position)?;
-                if let Some(log) = &mut self.log {
-                    log.push(LogRow::Prior2 {
-                        i: node,
-                        z: position.z,
-                        sigma: position.sigma,
-                        kernel: position.kernel,
-                    });
-                }
+                log_position_fix(&mut self.log, node, &position);
             }
             Backend::Heading(s) => {
                 s.add_unary(node, HeadingUnary::Position(position))?;
