@@ -76,17 +76,22 @@ fn title_for(ev: &Evaluation) -> String {
     )
 }
 
+/// Clears `root` to white and draws the plot's title (`what` and the evaluation settings).
+fn titled_canvas<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    what: &str,
+    ev: &Evaluation,
+) -> DrawResult<DrawingArea<DB, Shift>> {
+    root.fill(&WHITE).map_err(de)?;
+    root.titled(&format!("{what} ({})", title_for(ev)), (FONT, TITLE_PX))
+        .map_err(de)
+}
+
 fn draw_trajectories<DB: DrawingBackend>(
     ev: &Evaluation,
     root: DrawingArea<DB, Shift>,
 ) -> DrawResult<()> {
-    root.fill(&WHITE).map_err(de)?;
-    let area = root
-        .titled(
-            &format!("Trajectories ({})", title_for(ev)),
-            (FONT, TITLE_PX),
-        )
-        .map_err(de)?;
+    let area = titled_canvas(&root, "Trajectories", ev)?;
     let refs: Vec<(f64, f64)> = ev.reference.points.iter().map(|p| (p.x, p.y)).collect();
     let mut xs: Vec<f64> = refs.iter().map(|p| p.0).collect();
     let mut ys: Vec<f64> = refs.iter().map(|p| p.1).collect();
@@ -248,13 +253,7 @@ fn draw_error_vs_step<DB: DrawingBackend>(
     ev: &Evaluation,
     root: DrawingArea<DB, Shift>,
 ) -> DrawResult<()> {
-    root.fill(&WHITE).map_err(de)?;
-    let area = root
-        .titled(
-            &format!("Error vs detected step ({})", title_for(ev)),
-            (FONT, TITLE_PX),
-        )
-        .map_err(de)?;
+    let area = titled_canvas(&root, "Error vs detected step", ev)?;
     let max_step = ev
         .results
         .iter()
@@ -307,13 +306,7 @@ fn draw_error_vs_step<DB: DrawingBackend>(
 }
 
 fn draw_cdf<DB: DrawingBackend>(ev: &Evaluation, root: DrawingArea<DB, Shift>) -> DrawResult<()> {
-    root.fill(&WHITE).map_err(de)?;
-    let area = root
-        .titled(
-            &format!("Cumulative distribution of errors ({})", title_for(ev)),
-            (FONT, TITLE_PX),
-        )
-        .map_err(de)?;
+    let area = titled_canvas(&root, "Cumulative distribution of errors", ev)?;
     let cdfs: Vec<Vec<(f64, f64)>> = ev
         .results
         .iter()
