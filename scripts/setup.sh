@@ -11,7 +11,7 @@ log() { echo "[setup] $*" >&2; }
 
 # --- Debian packages -------------------------------------------------------------------------
 # Keep this list the single place where system packages are named.
-APT_PACKAGES=(pkg-config unzip colmap)
+APT_PACKAGES=(pkg-config unzip colmap libopencv-dev clang libclang-dev libsqlite3-dev python3-venv)
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

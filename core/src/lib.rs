@@ -8,6 +8,7 @@
 
 pub mod error;
 pub mod fusion;
+pub mod geometry;
 pub mod imu;
 pub mod io;
 pub mod pdr;

@@ -15,17 +15,15 @@
 //!   horizontal plane (Umeyama 1991), as evo's `-a` / `-as` restricted to 2-D; z is untouched.
 //! - `se3` / `sim3`: the same in 3-D, exactly evo's `-a` / `-as` (for TUM references).
 //!
-//! Umeyama: with means `μx, μy`, variance `σx² = 1/n Σ|x-μx|²` and covariance
-//! `Σxy = 1/n Σ (y-μy)(x-μx)ᵀ = U D Vᵀ`, `R = U S Vᵀ` with `S = diag(1, .., ±1)` (the sign making
-//! `R` a rotation, applied to the smallest singular value), `s = tr(D S) / σx²` (1 for rigid),
-//! `t = μy - s R μx`.
+//! The similarity type and the Umeyama fit are `reloc_pdr_core::geometry`'s.
 
-use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
+use nalgebra::{Rotation3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::associate::{estimate_at, reference_at, Pair};
 use crate::estimate::EstimatePoint;
 use crate::reference::RefPoint;
+pub use reloc_pdr_core::geometry::{umeyama, Similarity};
 
 /// Minimum horizontal length of the first reference segment used by `start`, metres.
 pub const MIN_HEADING_SEGMENT_M: f64 = 1.0;
@@ -76,113 +74,6 @@ impl AlignMode {
             AlignMode::Sim3 => "3-D similarity Umeyama fit over all pairs",
         }
     }
-}
-
-/// A similarity transform `ref_from_est`: `p_ref = scale · rotation · p_est + translation`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Similarity {
-    /// Rotation matrix (a proper rotation).
-    pub rotation: Matrix3<f64>,
-    /// Translation, metres.
-    pub translation: Vector3<f64>,
-    /// Scale factor (1 for rigid alignments).
-    pub scale: f64,
-    /// Planar transform: the rotation is about z and the scale applies to x, y only.
-    pub planar: bool,
-}
-
-impl Similarity {
-    /// The identity transform.
-    pub fn identity() -> Self {
-        Similarity {
-            rotation: Matrix3::identity(),
-            translation: Vector3::zeros(),
-            scale: 1.0,
-            planar: false,
-        }
-    }
-
-    /// Maps an estimate point into the reference frame.
-    pub fn apply(&self, p: &Vector3<f64>) -> Vector3<f64> {
-        let q = self.rotation * p;
-        if self.planar {
-            Vector3::new(self.scale * q.x, self.scale * q.y, q.z) + self.translation
-        } else {
-            q * self.scale + self.translation
-        }
-    }
-
-    /// Rotation about z, degrees (the yaw of the rotation, exact for planar alignments).
-    pub fn yaw_deg(&self) -> f64 {
-        self.rotation[(1, 0)]
-            .atan2(self.rotation[(0, 0)])
-            .to_degrees()
-    }
-}
-
-/// Least-squares similarity (Umeyama) mapping `src` onto `dst`, in the first `dim` (2 or 3)
-/// coordinates; for `dim = 2` the z coordinate is left unchanged.
-///
-/// # Errors
-/// A message when the point sets differ in size, have fewer than 2 points, or the covariance is
-/// degenerate (rank < dim - 1, e.g. all points on a line in 3-D).
-pub fn umeyama(
-    src: &[Vector3<f64>],
-    dst: &[Vector3<f64>],
-    dim: usize,
-    with_scale: bool,
-) -> Result<Similarity, String> {
-    if src.len() != dst.len() || src.len() < 2 || !(2..=3).contains(&dim) {
-        return Err(format!(
-            "needs at least 2 pairs, got {}",
-            src.len().min(dst.len())
-        ));
-    }
-    let n = src.len() as f64;
-    let x = DMatrix::from_fn(dim, src.len(), |r, c| src[c][r]);
-    let y = DMatrix::from_fn(dim, dst.len(), |r, c| dst[c][r]);
-    let mean_x: DVector<f64> = x.column_mean();
-    let mean_y: DVector<f64> = y.column_mean();
-    let xc = DMatrix::from_fn(dim, src.len(), |r, c| x[(r, c)] - mean_x[r]);
-    let yc = DMatrix::from_fn(dim, dst.len(), |r, c| y[(r, c)] - mean_y[r]);
-    let sigma_x = xc.norm_squared() / n;
-    let cov = &yc * xc.transpose() / n;
-    let svd = cov.svd(true, true);
-    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
-        return Err("SVD failed".into());
-    };
-    let d = svd.singular_values;
-    if d.iter().filter(|&&s| s > f64::EPSILON).count() < dim - 1 {
-        return Err("degenerate covariance rank (points collinear or coincident)".into());
-    }
-    let mut s = DVector::from_element(dim, 1.0);
-    if u.determinant() * v_t.determinant() < 0.0 {
-        s[d.imin()] = -1.0;
-    }
-    let r = &u * DMatrix::from_diagonal(&s) * &v_t;
-    let scale = if with_scale {
-        if sigma_x <= 0.0 {
-            return Err("estimate points coincide: scale undefined".into());
-        }
-        d.component_mul(&s).sum() / sigma_x
-    } else {
-        1.0
-    };
-    let t = &mean_y - &r * &mean_x * scale;
-    let mut rotation = Matrix3::identity();
-    let mut translation = Vector3::zeros();
-    for i in 0..dim {
-        translation[i] = t[i];
-        for j in 0..dim {
-            rotation[(i, j)] = r[(i, j)];
-        }
-    }
-    Ok(Similarity {
-        rotation,
-        translation,
-        scale,
-        planar: dim == 2,
-    })
 }
 
 /// The `start` alignment (see the module documentation).
@@ -266,72 +157,6 @@ pub fn fit_alignment(
 #[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
-
-    fn cloud() -> Vec<Vector3<f64>> {
-        vec![
-            Vector3::new(0.0, 0.0, 0.0),
-            Vector3::new(4.0, 0.5, 0.2),
-            Vector3::new(5.0, 3.0, -0.1),
-            Vector3::new(1.0, 6.0, 0.4),
-            Vector3::new(-2.0, 2.0, 1.0),
-        ]
-    }
-
-    fn known() -> Similarity {
-        Similarity {
-            rotation: *Rotation3::from_euler_angles(0.2, -0.1, 0.7).matrix(),
-            translation: Vector3::new(3.0, -2.0, 0.5),
-            scale: 1.7,
-            planar: false,
-        }
-    }
-
-    fn assert_close(a: &Similarity, b: &Similarity) {
-        assert!((a.rotation - b.rotation).norm() < 1e-9, "{a:?} vs {b:?}");
-        assert!(
-            (a.translation - b.translation).norm() < 1e-9,
-            "{a:?} vs {b:?}"
-        );
-        assert!((a.scale - b.scale).abs() < 1e-9, "{a:?} vs {b:?}");
-    }
-
-    #[test]
-    fn sim3_and_se3_recover_known_transforms() {
-        let truth = known();
-        let dst: Vec<_> = cloud().iter().map(|p| truth.apply(p)).collect();
-        assert_close(&umeyama(&cloud(), &dst, 3, true).unwrap(), &truth);
-        let rigid = Similarity {
-            scale: 1.0,
-            ..truth
-        };
-        let dst: Vec<_> = cloud().iter().map(|p| rigid.apply(p)).collect();
-        assert_close(&umeyama(&cloud(), &dst, 3, false).unwrap(), &rigid);
-    }
-
-    #[test]
-    fn se2_and_sim2_recover_planar_transforms_and_keep_z() {
-        let planar = Similarity {
-            rotation: *Rotation3::from_axis_angle(&Vector3::z_axis(), -2.5).matrix(),
-            translation: Vector3::new(-7.0, 11.0, 0.0),
-            scale: 0.8,
-            planar: true,
-        };
-        let dst: Vec<_> = cloud().iter().map(|p| planar.apply(p)).collect();
-        assert_close(&umeyama(&cloud(), &dst, 2, true).unwrap(), &planar);
-        let rigid = Similarity {
-            scale: 1.0,
-            ..planar
-        };
-        let dst: Vec<_> = cloud().iter().map(|p| rigid.apply(p)).collect();
-        assert_close(&umeyama(&cloud(), &dst, 2, false).unwrap(), &rigid);
-    }
-
-    #[test]
-    fn degenerate_inputs_are_errors() {
-        let line: Vec<_> = (0..4).map(|k| Vector3::new(k as f64, 0.0, 0.0)).collect();
-        assert!(umeyama(&line, &line, 3, false).is_err());
-        assert!(umeyama(&line[..1], &line[..1], 2, false).is_err());
-    }
 
     #[test]
     fn start_alignment_places_and_rotates() {

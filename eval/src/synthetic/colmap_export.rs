@@ -17,16 +17,17 @@
 //!   noise ([`KEYPOINT_NOISE_PX`]); `ERROR` is the mean reprojection error through the
 //!   exported (noisy) poses.
 
-use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
-use serde::Serialize;
 
 use reloc_pdr_maps::colmap::{
     Camera, CameraModel, Image, Point2D, Point3D, Reconstruction, TrackElement,
 };
+
+use reloc_pdr_core::geometry::Similarity;
 
 use super::camera::Intrinsics;
 use super::mapping::MappingFrame;
@@ -50,75 +51,18 @@ const VISIBILITY_TOL_REL: f64 = 0.002;
 /// Longest distance at which a surface point is sampled, metres.
 const MAX_POINT_DISTANCE_M: f64 = 40.0;
 
-/// A similarity transform `world = scale · rotation · x + translation`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Similarity {
-    /// Scale.
-    pub scale: f64,
-    /// Rotation.
-    pub rotation: Rotation3<f64>,
-    /// Translation, world metres.
-    pub translation: Vector3<f64>,
-}
-
-/// JSON form of a similarity: `{"scale", "rotation" (3x3 row-major), "translation"}`.
-#[derive(Debug, Clone, Serialize)]
-pub struct SimilarityJson {
-    /// Scale.
-    pub scale: f64,
-    /// Rotation matrix rows.
-    pub rotation: [[f64; 3]; 3],
-    /// Translation.
-    pub translation: [f64; 3],
-}
-
-impl Similarity {
-    /// Maps a point.
-    pub fn apply(&self, x: &Point3<f64>) -> Point3<f64> {
-        Point3::from(self.rotation * x.coords * self.scale + self.translation)
-    }
-
-    /// The inverse similarity.
-    pub fn inverse(&self) -> Self {
-        let rotation = self.rotation.inverse();
-        Self {
-            scale: 1.0 / self.scale,
-            rotation,
-            translation: -(rotation * self.translation) / self.scale,
-        }
-    }
-
-    /// A random similarity (see the module docs).
-    pub fn random(rng: &mut ChaCha8Rng) -> Self {
-        let scale = (rng.random_range(MIN_SCALE.ln()..MAX_SCALE.ln())).exp();
-        // Uniform rotation: a normalised 4-D Gaussian quaternion.
-        let q = nalgebra::Quaternion::new(gauss(rng), gauss(rng), gauss(rng), gauss(rng));
-        let rotation = UnitQuaternion::from_quaternion(q).to_rotation_matrix();
-        let translation = Vector3::new(
-            rng.random_range(-MAX_TRANSLATION..MAX_TRANSLATION),
-            rng.random_range(-MAX_TRANSLATION..MAX_TRANSLATION),
-            rng.random_range(-MAX_TRANSLATION..MAX_TRANSLATION),
-        );
-        Self {
-            scale,
-            rotation,
-            translation,
-        }
-    }
-
-    /// JSON form.
-    pub fn to_json(&self) -> SimilarityJson {
-        let m = self.rotation.matrix();
-        SimilarityJson {
-            scale: self.scale,
-            rotation: [
-                [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
-                [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
-                [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
-            ],
-            translation: [self.translation.x, self.translation.y, self.translation.z],
-        }
-    }
+/// A random similarity `world_from_colmap` (see the module docs).
+pub fn random_similarity(rng: &mut ChaCha8Rng) -> Similarity {
+    let scale = (rng.random_range(MIN_SCALE.ln()..MAX_SCALE.ln())).exp();
+    // Uniform rotation: a normalised 4-D Gaussian quaternion.
+    let q = nalgebra::Quaternion::new(gauss(rng), gauss(rng), gauss(rng), gauss(rng));
+    let rotation = UnitQuaternion::from_quaternion(q).to_rotation_matrix();
+    let translation = Vector3::new(
+        rng.random_range(-MAX_TRANSLATION..MAX_TRANSLATION),
+        rng.random_range(-MAX_TRANSLATION..MAX_TRANSLATION),
+        rng.random_range(-MAX_TRANSLATION..MAX_TRANSLATION),
+    );
+    Similarity::new(scale, rotation, translation)
 }
 
 fn gauss(rng: &mut ChaCha8Rng) -> f64 {
@@ -131,8 +75,8 @@ pub fn cam_from_colmap(
     world_from_colmap: &Similarity,
 ) -> Isometry3<f64> {
     let cam_from_world = world_from_cam.inverse();
-    let r =
-        cam_from_world.rotation * UnitQuaternion::from_rotation_matrix(&world_from_colmap.rotation);
+    let r = cam_from_world.rotation
+        * UnitQuaternion::from_rotation_matrix(&world_from_colmap.rotation3());
     let t = (cam_from_world.rotation * world_from_colmap.translation
         + cam_from_world.translation.vector)
         / world_from_colmap.scale;
@@ -305,7 +249,7 @@ pub fn export_mapping(
         .collect();
     let mut next_id = 1u64;
     for cand in per_frame.into_iter().flatten() {
-        let xc = colmap_from_world.apply(&cand.world);
+        let xc = colmap_from_world.apply_point(&cand.world);
         let mut track = Vec::with_capacity(cand.observations.len());
         let mut err_sum = 0.0;
         for (j, uv) in &cand.observations {
@@ -351,9 +295,9 @@ mod tests {
     #[test]
     fn similarity_inverse_and_camera_transfer() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let sim = Similarity::random(&mut rng);
+        let sim = random_similarity(&mut rng);
         let x = Point3::new(1.0, -2.0, 0.5);
-        let back = sim.apply(&sim.inverse().apply(&x));
+        let back = sim.apply_point(&sim.inverse().apply_point(&x));
         assert!((back - x).norm() < 1e-9);
         // A camera at (3, 1, 1.4) looking towards the test point (6, 2, 1), tilted a little.
         let world_from_cam = crate::synthetic::camera::world_from_cam_looking(
@@ -368,13 +312,14 @@ mod tests {
             .expect("front");
         let c = cam_from_colmap(&world_from_cam, &sim);
         let got = k
-            .project(&(c * sim.inverse().apply(&p_world)).coords)
+            .project(&(c * sim.inverse().apply_point(&p_world)).coords)
             .expect("front");
         assert!((expect[0] - got[0]).abs() < 1e-6 && (expect[1] - got[1]).abs() < 1e-6);
         // The camera centre maps back to the world through the similarity.
         let centre = Point3::from(c.inverse().translation.vector);
         assert!(
-            (sim.apply(&centre) - Point3::from(world_from_cam.translation.vector)).norm() < 1e-9
+            (sim.apply_point(&centre) - Point3::from(world_from_cam.translation.vector)).norm()
+                < 1e-9
         );
     }
 }

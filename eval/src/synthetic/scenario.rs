@@ -24,7 +24,7 @@ use reloc_pdr_core::{Error, Result};
 
 use super::build::build_world;
 use super::camera::{phone_from_cam, Intrinsics};
-use super::colmap_export::{colmap_camera, export_mapping, Similarity, SimilarityJson};
+use super::colmap_export::{colmap_camera, export_mapping, random_similarity};
 use super::mapping::{MappingFrame, MappingPath};
 use super::output::{
     write_images_csv, write_markers_csv, write_png, write_poses_tum, write_steps_csv, MarkerPass,
@@ -33,6 +33,7 @@ use super::render::{render_image, RenderSettings};
 use super::tags::write_tags_csv;
 use super::walk::{simulate_walk, Walk};
 use super::world::WorldDescription;
+use reloc_pdr_core::geometry::SimilarityJson;
 
 /// Spacing of the markers along the straight parts of the route, metres.
 pub const MARKER_SPACING_M: f64 = 10.0;
@@ -292,7 +293,7 @@ pub fn simulate(
 
     progress.start("COLMAP export", 1);
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ SEED_SIMILARITY);
-    let world_from_colmap = Similarity::random(&mut rng);
+    let world_from_colmap = random_similarity(&mut rng);
     let model = export_mapping(
         &built.scene,
         &frames,
