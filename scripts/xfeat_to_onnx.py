@@ -236,14 +236,16 @@ def basic_layer(g: GraphBuilder, x: str, key: str, cin: int, cout: int, k: int =
     """
     if pad is None:
         pad = 1 if k == 3 else 0
-    w = g.weight(f"{key}.layer.0.weight", (cout, cin, k, k)).astype(np.float64)
-    mean = g.weight(f"{key}.layer.1.running_mean", (cout,)).astype(np.float64)
-    var = g.weight(f"{key}.layer.1.running_var", (cout,)).astype(np.float64)
+    # float32 arithmetic, as PyTorch folds a batch norm (torch.nn.utils.fuse_conv_bn_weights):
+    # the result is then within an ulp of a PyTorch export of the same weights.
+    w = g.weight(f"{key}.layer.0.weight", (cout, cin, k, k)).astype(np.float32)
+    mean = g.weight(f"{key}.layer.1.running_mean", (cout,)).astype(np.float32)
+    var = g.weight(f"{key}.layer.1.running_var", (cout,)).astype(np.float32)
     if f"{key}.layer.1.num_batches_tracked" in g.weights:
         g.used.add(f"{key}.layer.1.num_batches_tracked")
     if np.any(var < 0):
         raise CheckpointError(f"{g.checkpoint}: {key}.layer.1.running_var has negative entries")
-    inv = 1.0 / np.sqrt(var + BN_EPS)
+    inv = (np.float32(1.0) / np.sqrt(var + np.float32(BN_EPS))).astype(np.float32)
     wf = (w * inv[:, None, None, None]).astype(np.float32)
     bf = (-mean * inv).astype(np.float32)
     y = g.op("Conv", [x, g.const(f"{key}.weight", wf), g.const(f"{key}.bias", bf)], key,
