@@ -1,0 +1,168 @@
+//! `scripts/xfeat_to_onnx.py` (the torch-free XFeat checkpoint converter) from the outside:
+//! a conversion of the wheel's checkpoint reproduces `.deps/models/xfeat.onnx` byte for byte,
+//! and bad checkpoints give a clear error, exit status 1 and no output file.
+//!
+//! Needs what `scripts/setup.sh` installs: `.deps/onnx-venv` and `.deps/models/xfeat.pt`.
+//! Without them the test skips when `RELOC_PDR_SHARED` is unset (a bare `cargo test`) and
+//! fails when it is set (CI, where setup has run).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("core/ has a parent")
+        .to_path_buf()
+}
+
+/// The venv's python and the wheel's checkpoint, or `None` (skip) outside CI.
+fn setup_files() -> Option<(PathBuf, PathBuf)> {
+    let root = repo_root();
+    let python = root.join(".deps/onnx-venv/bin/python");
+    let checkpoint = root.join(".deps/models/xfeat.pt");
+    if python.is_file() && checkpoint.is_file() {
+        return Some((python, checkpoint));
+    }
+    let msg = format!(
+        "{} or {} is missing: run scripts/setup.sh",
+        python.display(),
+        checkpoint.display()
+    );
+    assert!(std::env::var_os("RELOC_PDR_SHARED").is_none(), "{msg}");
+    eprintln!("skipping the converter test: {msg}");
+    None
+}
+
+fn convert(python: &Path, checkpoint: &Path, out: &Path) -> Output {
+    Command::new(python)
+        .arg(repo_root().join("scripts/xfeat_to_onnx.py"))
+        .arg("--checkpoint")
+        .arg(checkpoint)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("run the converter")
+}
+
+/// Runs python code (building a bad checkpoint) with `args` as sys.argv[1:].
+fn python_run(python: &Path, code: &str, args: &[&Path]) {
+    let status = Command::new(python)
+        .arg("-c")
+        .arg(code)
+        .args(args)
+        .status()
+        .expect("run python");
+    assert!(status.success(), "python helper failed: {code}");
+}
+
+/// The converter must refuse `checkpoint` with exit 1, an error naming it and `expected`, and
+/// leave nothing in the output directory.
+fn assert_refused(python: &Path, checkpoint: &Path, expected: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("models/xfeat.onnx");
+    let result = convert(python, checkpoint, &out);
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(
+        result.status.code(),
+        Some(1),
+        "{}: expected exit 1, stderr: {stderr}",
+        checkpoint.display()
+    );
+    assert!(
+        stderr.contains("xfeat_to_onnx: error:")
+            && stderr.contains(&checkpoint.display().to_string())
+            && stderr.contains(expected),
+        "{}: expected an error naming the file and '{expected}', got: {stderr}",
+        checkpoint.display()
+    );
+    assert!(
+        !stderr.contains("Traceback"),
+        "a traceback instead of a clear error: {stderr}"
+    );
+    let left: Vec<_> = std::fs::read_dir(dir.path().join("models"))
+        .map(|d| d.map(|e| e.unwrap().file_name()).collect())
+        .unwrap_or_default();
+    assert!(left.is_empty(), "files left behind after a failure: {left:?}");
+}
+
+#[test]
+fn converting_the_wheel_checkpoint_reproduces_the_setup_model() {
+    let Some((python, checkpoint)) = setup_files() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("xfeat.onnx");
+    let result = convert(&python, &checkpoint, &out);
+    assert!(
+        result.status.success(),
+        "conversion failed: {}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+    let ours = std::fs::read(&out).unwrap();
+    let installed = std::fs::read(repo_root().join(".deps/models/xfeat.onnx"))
+        .expect(".deps/models/xfeat.onnx: run scripts/setup.sh");
+    assert!(
+        ours == installed,
+        "the converter's output differs from .deps/models/xfeat.onnx: the conversion is not \
+         deterministic, or the converter changed since scripts/setup.sh last ran (run it again)"
+    );
+}
+
+#[test]
+fn bad_checkpoints_are_refused_with_a_clear_error() {
+    let Some((python, checkpoint)) = setup_files() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+
+    assert_refused(&python, &d.join("absent.pt"), "no such file");
+
+    let text = d.join("text.pt");
+    std::fs::write(&text, "not a checkpoint\n").unwrap();
+    assert_refused(&python, &text, "not a PyTorch zip checkpoint");
+
+    let bytes = std::fs::read(&checkpoint).unwrap();
+    let truncated = d.join("truncated.pt");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    assert_refused(&python, &truncated, "not a PyTorch zip checkpoint");
+
+    // One flipped byte inside a tensor's storage: the zip CRC catches it.
+    let mut flipped = bytes.clone();
+    let at = bytes.len() / 2;
+    flipped[at] ^= 0xff;
+    let corrupt = d.join("corrupt.pt");
+    std::fs::write(&corrupt, &flipped).unwrap();
+    assert_refused(&python, &corrupt, "corrupt checkpoint");
+
+    let no_pickle = d.join("no_pickle.pt");
+    python_run(
+        &python,
+        "import sys, zipfile\n\
+         with zipfile.ZipFile(sys.argv[1], 'w') as z: z.writestr('archive/version', '3')",
+        &[&no_pickle],
+    );
+    assert_refused(&python, &no_pickle, "data.pkl");
+
+    // A pickle that would run a command if loaded with a plain Unpickler: refused, not run.
+    let evil = d.join("evil.pt");
+    let marker = d.join("executed");
+    python_run(
+        &python,
+        "import os, pickle, sys, zipfile\n\
+         class Evil:\n\
+         \x20   def __reduce__(self): return (os.system, ('touch ' + sys.argv[2],))\n\
+         with zipfile.ZipFile(sys.argv[1], 'w') as z:\n\
+         \x20   z.writestr('archive/data.pkl', pickle.dumps({'x': Evil()}, protocol=2))",
+        &[&evil, &marker],
+    );
+    assert_refused(&python, &evil, "unexpected object");
+    assert!(!marker.exists(), "the converter executed code from the pickle");
+
+    // A valid PyTorch state dict of another network (the wheel's LighterGlue matcher).
+    let lighterglue = repo_root().join(".deps/models/xfeat-lighterglue.pt");
+    if lighterglue.is_file() {
+        assert_refused(&python, &lighterglue, "not an XFeat checkpoint");
+    }
+}
