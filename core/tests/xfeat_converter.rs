@@ -83,7 +83,10 @@ fn assert_refused(python: &Path, checkpoint: &Path, expected: &str) {
     let left: Vec<_> = std::fs::read_dir(dir.path().join("models"))
         .map(|d| d.map(|e| e.unwrap().file_name()).collect())
         .unwrap_or_default();
-    assert!(left.is_empty(), "files left behind after a failure: {left:?}");
+    assert!(
+        left.is_empty(),
+        "files left behind after a failure: {left:?}"
+    );
 }
 
 #[test]
@@ -158,7 +161,10 @@ fn bad_checkpoints_are_refused_with_a_clear_error() {
         &[&evil, &marker],
     );
     assert_refused(&python, &evil, "unexpected object");
-    assert!(!marker.exists(), "the converter executed code from the pickle");
+    assert!(
+        !marker.exists(),
+        "the converter executed code from the pickle"
+    );
 
     // A valid PyTorch state dict of another network (the wheel's LighterGlue matcher).
     let lighterglue = repo_root().join(".deps/models/xfeat-lighterglue.pt");

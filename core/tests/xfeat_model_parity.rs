@@ -80,7 +80,11 @@ fn load_case(path: &Path, fit: Fit) -> Case {
         Fit::Keep => img,
         Fit::Resize(nw, nh) => image::imageops::resize(&img, nw, nh, FilterType::Triangle),
         Fit::CropCentre(nw, nh) => {
-            assert!(nw <= w && nh <= h, "{} is smaller than the crop", path.display());
+            assert!(
+                nw <= w && nh <= h,
+                "{} is smaller than the crop",
+                path.display()
+            );
             image::imageops::crop_imm(&img, (w - nw) / 2, (h - nh) / 2, nw, nh).to_image()
         }
         Fit::CropTo32 => image::imageops::crop_imm(&img, 0, 0, w / 32 * 32, h / 32 * 32).to_image(),
@@ -169,8 +173,16 @@ fn converted_xfeat_matches_the_reference_export_on_real_photos() {
         ];
         let mut line = format!("{:<40}", case.name);
         for (k, name) in OUTPUTS.iter().enumerate() {
-            assert_eq!(a[k].0, expected_shapes[k], "{}: shape of our {name}", case.name);
-            assert_eq!(b[k].0, expected_shapes[k], "{}: shape of reference {name}", case.name);
+            assert_eq!(
+                a[k].0, expected_shapes[k],
+                "{}: shape of our {name}",
+                case.name
+            );
+            assert_eq!(
+                b[k].0, expected_shapes[k],
+                "{}: shape of reference {name}",
+                case.name
+            );
             assert!(
                 a[k].1.iter().all(|v| v.is_finite()),
                 "{}: our {name} has NaN/inf",
@@ -192,7 +204,11 @@ fn converted_xfeat_matches_the_reference_export_on_real_photos() {
         let cells = (h / 8) * (w / 8);
         for c in (0..cells).step_by(97) {
             let n: f32 = (0..64).map(|ch| desc[ch * cells + c].powi(2)).sum();
-            assert!((n.sqrt() - 1.0).abs() < 1e-4, "{}: descriptor norm {n}", case.name);
+            assert!(
+                (n.sqrt() - 1.0).abs() < 1e-4,
+                "{}: descriptor norm {n}",
+                case.name
+            );
         }
         let scores = &a[0].1;
         assert!(
