@@ -119,7 +119,8 @@ class _CheckpointUnpickler(pickle.Unpickler):
             return _rebuild_parameter
         if module == "torch" and name in _STORAGE_DTYPES:
             return _StorageType(name)
-        raise CheckpointError(f"unexpected object {module}.{name} in the checkpoint pickle")
+        raise CheckpointError(f"unexpected object {module}.{name} in the checkpoint pickle "
+                              "(only a state dict of tensors is read, never arbitrary objects)")
 
     def persistent_load(self, pid):
         # ('storage', storage_type, key, location, numel)
