@@ -79,16 +79,16 @@ def _rebuild_tensor_v2(storage, storage_offset, size, stride, requires_grad=Fals
     del requires_grad, backward_hooks, metadata
     size = tuple(int(s) for s in size)
     stride = tuple(int(s) for s in stride)
-    if any(s < 0 for s in size) or any(s < 0 for s in stride) or storage_offset < 0:
-        raise CheckpointError(f"tensor with negative size/stride/offset {size}/{stride}")
-    if size:
-        last = storage_offset + sum((n - 1) * s for n, s in zip(size, stride)) if all(size) else 0
-        if all(size) and last >= storage.size:
+    if (len(size) != len(stride) or min(size + stride, default=0) < 0
+            or not isinstance(storage, np.ndarray) or storage_offset < 0):
+        raise CheckpointError(f"bad tensor record: size {size}, stride {stride}, "
+                              f"offset {storage_offset}")
+    if all(size):  # not empty (a scalar, size (), reads one element at the offset)
+        last = storage_offset + sum((n - 1) * s for n, s in zip(size, stride))
+        if last >= storage.size:
             raise CheckpointError(
                 f"tensor of size {size} and stride {stride} at offset {storage_offset} "
                 f"overruns its storage of {storage.size} elements")
-    elif storage_offset >= storage.size:
-        raise CheckpointError(f"scalar at offset {storage_offset} overruns its storage")
     item = storage.itemsize
     view = np.lib.stride_tricks.as_strided(
         storage[storage_offset:], shape=size, strides=tuple(s * item for s in stride))
