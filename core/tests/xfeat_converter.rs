@@ -172,3 +172,62 @@ fn bad_checkpoints_are_refused_with_a_clear_error() {
         assert_refused(&python, &lighterglue, "not an XFeat checkpoint");
     }
 }
+
+/// Python that writes PyTorch-format checkpoints by hand (no torch: stand-ins pickle under
+/// torch's global names). One 6-float storage is shared by a contiguous [2,3] tensor, its
+/// transposed view [3,2] (strides (1,3)) and a scalar at offset 4: the reader must return
+/// every value. A second file has a [2,2] view at offset 2 with strides (3,1), which reads
+/// element 6 of 6: it must be refused.
+const HAND_MADE_CHECKPOINTS: &str = r#"
+import collections, io, pickle, sys, types, zipfile
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+import xfeat_to_onnx as conv
+
+torch = types.ModuleType("torch"); utils = types.ModuleType("torch._utils")
+sys.modules["torch"], sys.modules["torch._utils"] = torch, utils
+def _rebuild_tensor_v2(*args): pass
+_rebuild_tensor_v2.__module__ = "torch._utils"; utils._rebuild_tensor_v2 = _rebuild_tensor_v2
+class FloatStorage: pass
+FloatStorage.__module__ = "torch"; torch.FloatStorage = FloatStorage
+class Tensor:
+    def __init__(self, *args): self.args = args
+    def __reduce__(self): return (_rebuild_tensor_v2, self.args)
+class Pickler(pickle.Pickler):
+    def persistent_id(self, obj):
+        return obj if isinstance(obj, tuple) and obj[:1] == ("storage",) else None
+
+def write(path, **tensors):
+    buf = io.BytesIO(); Pickler(buf, protocol=2).dump(collections.OrderedDict(tensors))
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("hand/data.pkl", buf.getvalue())
+        z.writestr("hand/data/0", np.arange(6, dtype="<f4").tobytes())
+
+storage = ("storage", FloatStorage, "0", "cpu", 6)
+hooks = collections.OrderedDict()
+good, bad = sys.argv[2] + "/good.pt", sys.argv[2] + "/bad.pt"
+write(good, a=Tensor(storage, 0, (2, 3), (3, 1), False, hooks),
+      b=Tensor(storage, 0, (3, 2), (1, 3), False, hooks),
+      c=Tensor(storage, 4, (), (), False, hooks))
+r = conv.load_state_dict(good)
+assert r["a"].tolist() == [[0, 1, 2], [3, 4, 5]], r["a"]
+assert r["b"].tolist() == [[0, 3], [1, 4], [2, 5]], r["b"]
+assert r["c"].shape == () and float(r["c"]) == 4.0, r["c"]
+
+write(bad, d=Tensor(storage, 2, (2, 2), (3, 1), False, hooks))
+try:
+    conv.load_state_dict(bad)
+    raise SystemExit("an overrunning tensor was accepted")
+except conv.CheckpointError as e:
+    assert "overruns its storage" in str(e), e
+"#;
+
+#[test]
+fn hand_made_checkpoint_layouts_are_read_exactly() {
+    let Some((python, _)) = setup_files() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let scripts = repo_root().join("scripts");
+    python_run(&python, HAND_MADE_CHECKPOINTS, &[&scripts, dir.path()]);
+}
