@@ -1,219 +1,215 @@
-//! COLMAP sparse models in COLMAP's text format (`cameras.txt`, `images.txt`, `points3D.txt`),
-//! read and written exactly as COLMAP's `model_converter --output_type TXT` does.
+//! COLMAP sparse models, text and binary, and COLMAP's `database.db`, read and written as
+//! COLMAP does (its `model_converter` text/binary layout; COLMAP 3.12+'s rigs and frames).
 //!
 //! Conventions carried over from COLMAP: an image's pose is `cam_from_world` (COLMAP stores
 //! `QW QX QY QZ TX TY TZ` with `x_cam = R x_world + t`); camera frame x right, y down, z
 //! forward; pixel coordinates with the centre of the top-left pixel at (0.5, 0.5); ids are
-//! positive integers; a 2-D point with no 3-D point has `POINT3D_ID = -1`.
+//! positive integers; a 2-D point with no 3-D point has `POINT3D_ID = -1` (text) or
+//! `u64::MAX` (binary).
+//!
+//! - [`read_model`] reads a model folder, binary (`*.bin`) when present, else text
+//!   (`*.txt`), the way COLMAP's own reader chooses; [`write_text`] and [`write_binary`] write
+//!   one. Every reader checks cross references (cameras, tracks, names) so a model that loads
+//!   is consistent; a model without 3-D points (poses only) is valid.
+//! - Rigs and frames (COLMAP 3.12+): when `rigs.*` and `frames.*` are present they are read
+//!   and kept in [`Reconstruction::rigs`] / [`Reconstruction::frames`], and each image's
+//!   `cam_from_world` is taken from its frame (`sensor_from_rig · rig_from_world`), as COLMAP
+//!   does; a model of trivial single-camera rigs loads into the same images as its 3.8 export.
+//! - Errors name the file and the line and field (text) or the byte offset and field
+//!   (binary); truncated or corrupt files give errors, never panics, and counts in binary
+//!   files are checked against the bytes left before anything is allocated.
 
-mod read;
-mod write;
+mod binary_read;
+mod binary_write;
+mod camera;
+pub mod database;
+mod model;
+mod text_read;
+mod text_write;
 
-use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
-use nalgebra::{Isometry3, Point3};
+use reloc_pdr_core::{Error, Result};
 
-pub use read::read_text_model;
-pub use write::write_text_model;
+pub use binary_read::{
+    parse_cameras_bin, parse_frames_bin, parse_images_bin, parse_points3d_bin, parse_rigs_bin,
+};
+pub use binary_write::{cameras_bin, frames_bin, images_bin, points3d_bin, rigs_bin, write_binary};
+pub use camera::{Camera, CameraModel};
+pub use model::{
+    DataId, Frame, Image, ModelStats, Point2D, Point3D, Reconstruction, Rig, RigSensor, SensorId,
+    SensorType, TrackElement,
+};
+pub use text_read::{
+    parse_cameras_txt, parse_frames_txt, parse_images_txt, parse_points3d_txt, parse_rigs_txt,
+};
+pub use text_write::{write_text, write_text_model};
 
-/// Camera models of COLMAP with their parameter lists (the ones this project meets).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum CameraModel {
-    /// `f, cx, cy`.
-    SimplePinhole,
-    /// `fx, fy, cx, cy`.
-    Pinhole,
-    /// `f, cx, cy, k`.
-    SimpleRadial,
-    /// `f, cx, cy, k1, k2`.
-    Radial,
-    /// `fx, fy, cx, cy, k1, k2, p1, p2`.
-    Opencv,
+/// Largest accepted deviation of a stored quaternion from unit norm.
+pub(crate) const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
+
+/// A stored quaternion `QW QX QY QZ` as a rotation; `None` when its norm is off unit by more
+/// than [`QUATERNION_NORM_TOLERANCE`]. A quaternion of unit norm to within 1e-12 is kept
+/// bit-for-bit (so models round-trip exactly), others are normalised.
+pub(crate) fn unit_quaternion(
+    q: nalgebra::Quaternion<f64>,
+) -> Option<nalgebra::UnitQuaternion<f64>> {
+    let n = q.norm();
+    if (n - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+        None
+    } else if (n - 1.0).abs() < 1e-12 {
+        Some(nalgebra::UnitQuaternion::new_unchecked(q))
+    } else {
+        Some(nalgebra::UnitQuaternion::from_quaternion(q))
+    }
 }
 
-impl CameraModel {
-    /// COLMAP's model name.
-    pub fn name(self) -> &'static str {
+/// The two on-disk forms of a model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModelFormat {
+    /// `cameras.txt`, `images.txt`, `points3D.txt` (+ `rigs.txt`, `frames.txt`).
+    Text,
+    /// `cameras.bin`, `images.bin`, `points3D.bin` (+ `rigs.bin`, `frames.bin`).
+    Binary,
+}
+
+impl ModelFormat {
+    fn ext(self) -> &'static str {
         match self {
-            Self::SimplePinhole => "SIMPLE_PINHOLE",
-            Self::Pinhole => "PINHOLE",
-            Self::SimpleRadial => "SIMPLE_RADIAL",
-            Self::Radial => "RADIAL",
-            Self::Opencv => "OPENCV",
+            Self::Text => "txt",
+            Self::Binary => "bin",
         }
     }
+}
 
-    /// The model of a COLMAP name.
-    pub fn from_name(name: &str) -> Option<Self> {
-        Some(match name {
-            "SIMPLE_PINHOLE" => Self::SimplePinhole,
-            "PINHOLE" => Self::Pinhole,
-            "SIMPLE_RADIAL" => Self::SimpleRadial,
-            "RADIAL" => Self::Radial,
-            "OPENCV" => Self::Opencv,
-            _ => return None,
+/// The format of the model in `dir`: binary when its three core files are present, else
+/// text when they are; an error naming what is missing otherwise.
+pub fn detect_format(dir: &Path) -> Result<ModelFormat> {
+    let has = |f: ModelFormat| {
+        ["cameras", "images", "points3D"]
+            .iter()
+            .all(|n| dir.join(format!("{n}.{}", f.ext())).is_file())
+    };
+    if has(ModelFormat::Binary) {
+        return Ok(ModelFormat::Binary);
+    }
+    if has(ModelFormat::Text) {
+        return Ok(ModelFormat::Text);
+    }
+    if !dir.is_dir() {
+        return Err(Error::invalid(dir, "COLMAP model folder does not exist"));
+    }
+    let missing: Vec<String> = [ModelFormat::Binary, ModelFormat::Text]
+        .iter()
+        .flat_map(|f| {
+            ["cameras", "images", "points3D"]
+                .iter()
+                .map(move |n| format!("{n}.{}", f.ext()))
         })
-    }
-
-    /// Number of parameters.
-    pub fn num_params(self) -> usize {
-        match self {
-            Self::SimplePinhole => 3,
-            Self::Pinhole => 4,
-            Self::SimpleRadial => 4,
-            Self::Radial => 5,
-            Self::Opencv => 8,
-        }
-    }
+        .filter(|n| !dir.join(n).is_file())
+        .collect();
+    Err(Error::invalid(
+        dir,
+        format!(
+            "not a COLMAP model: needs cameras, images and points3D as .bin or .txt; missing {}",
+            missing.join(", ")
+        ),
+    ))
 }
 
-/// One camera (intrinsics shared by images).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Camera {
-    /// Camera id.
-    pub camera_id: u32,
-    /// Model.
-    pub model: CameraModel,
-    /// Width, pixels.
-    pub width: u32,
-    /// Height, pixels.
-    pub height: u32,
-    /// Parameters in the model's order.
-    pub params: Vec<f64>,
-}
-
-impl Camera {
-    /// Focal lengths and principal point `(fx, fy, cx, cy)`.
-    pub fn pinhole(&self) -> (f64, f64, f64, f64) {
-        let p = &self.params;
-        match self.model {
-            CameraModel::Pinhole | CameraModel::Opencv => (p[0], p[1], p[2], p[3]),
-            _ => (p[0], p[0], p[1], p[2]),
-        }
+/// Reads the model in `dir`, binary or text ([`detect_format`]), with its rigs and frames
+/// when present, and checks it.
+pub fn read_model(dir: &Path) -> Result<Reconstruction> {
+    match detect_format(dir)? {
+        ModelFormat::Binary => read_binary_model(dir),
+        ModelFormat::Text => read_text_model(dir),
     }
 }
 
-/// One 2-D keypoint of an image and the 3-D point it observes.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Point2D {
-    /// Pixel position (COLMAP convention).
-    pub xy: [f64; 2],
-    /// Observed 3-D point, if triangulated.
-    pub point3d_id: Option<u64>,
+fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|e| Error::io(path, e))
 }
 
-/// One registered image.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Image {
-    /// Image id.
-    pub image_id: u32,
-    /// Pose: maps world (model) points into the camera frame.
-    pub cam_from_world: Isometry3<f64>,
-    /// Camera id.
-    pub camera_id: u32,
-    /// Image file name, relative to the image folder.
-    pub name: String,
-    /// Keypoints.
-    pub points2d: Vec<Point2D>,
+fn read_string(path: &Path) -> Result<String> {
+    let bytes = read_bytes(path)?;
+    String::from_utf8(bytes).map_err(|e| {
+        Error::invalid(
+            path,
+            format!("byte {}: not UTF-8 text", e.utf8_error().valid_up_to()),
+        )
+    })
 }
 
-impl Image {
-    /// Camera centre in the model frame.
-    pub fn center(&self) -> Point3<f64> {
-        Point3::from(self.cam_from_world.inverse().translation.vector)
+/// The rigs and frames files of a model, both or neither.
+fn rig_files(dir: &Path, ext: &str) -> Result<Option<(PathBuf, PathBuf)>> {
+    let rigs = dir.join(format!("rigs.{ext}"));
+    let frames = dir.join(format!("frames.{ext}"));
+    match (rigs.is_file(), frames.is_file()) {
+        (true, true) => Ok(Some((rigs, frames))),
+        (false, false) => Ok(None),
+        (true, false) => Err(Error::invalid(
+            &frames,
+            "missing: rigs given without frames",
+        )),
+        (false, true) => Err(Error::invalid(&rigs, "missing: frames given without rigs")),
     }
 }
 
-/// One element of a 3-D point's track.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct TrackElement {
-    /// Image id.
-    pub image_id: u32,
-    /// Index into that image's `points2d`.
-    pub point2d_idx: u32,
+/// Cross-reference checks and frame poses of a freshly read model.
+fn finish(dir: &Path, mut model: Reconstruction) -> Result<Reconstruction> {
+    model.apply_frames().map_err(|m| Error::invalid(dir, m))?;
+    model
+        .check_consistency()
+        .map_err(|m| Error::invalid(dir, m))?;
+    Ok(model)
 }
 
-/// One triangulated 3-D point.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Point3D {
-    /// Point id.
-    pub point3d_id: u64,
-    /// Position in the model frame.
-    pub xyz: Point3<f64>,
-    /// Colour.
-    pub rgb: [u8; 3],
-    /// Mean reprojection error, pixels.
-    pub error: f64,
-    /// Observations.
-    pub track: Vec<TrackElement>,
+/// Reads a text model (`cameras.txt`, `images.txt`, `points3D.txt`, and `rigs.txt` +
+/// `frames.txt` when present) from `dir` and checks it.
+pub fn read_text_model(dir: &Path) -> Result<Reconstruction> {
+    let mut model = Reconstruction::default();
+    let p = dir.join("cameras.txt");
+    model.cameras = parse_cameras_txt(&p, &read_string(&p)?)?;
+    let p = dir.join("images.txt");
+    model.images = parse_images_txt(&p, &read_string(&p)?)?;
+    let p = dir.join("points3D.txt");
+    model.points3d = parse_points3d_txt(&p, &read_string(&p)?)?;
+    if let Some((r, f)) = rig_files(dir, "txt")? {
+        model.rigs = parse_rigs_txt(&r, &read_string(&r)?)?;
+        model.frames = parse_frames_txt(&f, &read_string(&f)?)?;
+    }
+    finish(dir, model)
 }
 
-/// A sparse reconstruction.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Reconstruction {
-    /// Cameras by id.
-    pub cameras: BTreeMap<u32, Camera>,
-    /// Images by id.
-    pub images: BTreeMap<u32, Image>,
-    /// 3-D points by id.
-    pub points3d: BTreeMap<u64, Point3D>,
+/// Reads a binary model (`cameras.bin`, `images.bin`, `points3D.bin`, and `rigs.bin` +
+/// `frames.bin` when present) from `dir` and checks it.
+pub fn read_binary_model(dir: &Path) -> Result<Reconstruction> {
+    let mut model = Reconstruction::default();
+    let p = dir.join("cameras.bin");
+    model.cameras = parse_cameras_bin(&p, &read_bytes(&p)?)?;
+    let p = dir.join("images.bin");
+    model.images = parse_images_bin(&p, &read_bytes(&p)?)?;
+    let p = dir.join("points3D.bin");
+    model.points3d = parse_points3d_bin(&p, &read_bytes(&p)?)?;
+    if let Some((r, f)) = rig_files(dir, "bin")? {
+        model.rigs = parse_rigs_bin(&r, &read_bytes(&r)?)?;
+        model.frames = parse_frames_bin(&f, &read_bytes(&f)?)?;
+    }
+    finish(dir, model)
 }
 
-impl Reconstruction {
-    /// Checks cross references: every image's camera exists, every track element names an
-    /// existing image and 2-D point that refers back to the same 3-D point.
-    pub fn check_consistency(&self) -> std::result::Result<(), String> {
-        for im in self.images.values() {
-            if !self.cameras.contains_key(&im.camera_id) {
-                return Err(format!(
-                    "image {} uses unknown camera {}",
-                    im.image_id, im.camera_id
-                ));
-            }
-            for (k, p) in im.points2d.iter().enumerate() {
-                if let Some(id) = p.point3d_id {
-                    let Some(pt) = self.points3d.get(&id) else {
-                        return Err(format!(
-                            "image {} point {k} names unknown 3-D point {id}",
-                            im.image_id
-                        ));
-                    };
-                    let back = TrackElement {
-                        image_id: im.image_id,
-                        point2d_idx: k as u32,
-                    };
-                    if !pt.track.contains(&back) {
-                        return Err(format!(
-                            "3-D point {id} does not list image {} point {k}",
-                            im.image_id
-                        ));
-                    }
-                }
-            }
-        }
-        for pt in self.points3d.values() {
-            for e in &pt.track {
-                let ok = self
-                    .images
-                    .get(&e.image_id)
-                    .and_then(|im| im.points2d.get(e.point2d_idx as usize))
-                    .is_some_and(|p| p.point3d_id == Some(pt.point3d_id));
-                if !ok {
-                    return Err(format!(
-                        "3-D point {} track element ({}, {}) does not refer back",
-                        pt.point3d_id, e.image_id, e.point2d_idx
-                    ));
-                }
-            }
-        }
-        Ok(())
+/// Writes `model` into `dir` in `format`.
+pub fn write_model(dir: &Path, model: &Reconstruction, format: ModelFormat) -> Result<()> {
+    match format {
+        ModelFormat::Text => write_text(dir, model),
+        ModelFormat::Binary => write_binary(dir, model),
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{Translation3, UnitQuaternion};
+    use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
 
     fn sample() -> Reconstruction {
         let mut r = Reconstruction::default();

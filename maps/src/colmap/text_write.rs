@@ -1,15 +1,84 @@
-//! Writing COLMAP text models (atomically, one file at a time).
+//! Writing COLMAP text models (atomically, one file at a time). Numbers are written in Rust's
+//! shortest round-trip form, so a text model reads back bit-identical.
 
 use std::io::Write;
 use std::path::Path;
 
+use nalgebra::Isometry3;
+
 use reloc_pdr_core::io::write_atomic;
 use reloc_pdr_core::{Error, Result};
 
-use super::Reconstruction;
+use super::model::Reconstruction;
+
+fn pose_text(p: &Isometry3<f64>) -> String {
+    let q = p.rotation.into_inner();
+    let t = p.translation.vector;
+    format!("{} {} {} {} {} {} {}", q.w, q.i, q.j, q.k, t.x, t.y, t.z)
+}
 
 /// Writes `cameras.txt`, `images.txt` and `points3D.txt` into `dir` (created if missing), in
-/// the layout of COLMAP's own text export.
+/// the layout of COLMAP's own text export, and `rigs.txt`, `frames.txt` when the model has
+/// rigs or frames (COLMAP 3.12+ layout).
+pub fn write_text(dir: &Path, model: &Reconstruction) -> Result<()> {
+    write_text_model(dir, model)?;
+    if !model.rigs.is_empty() || !model.frames.is_empty() {
+        write_rigs_frames_text(dir, model)?;
+    }
+    Ok(())
+}
+
+fn write_rigs_frames_text(dir: &Path, model: &Reconstruction) -> Result<()> {
+    let path = dir.join("rigs.txt");
+    write_atomic(&path, |w| {
+        let io = |e| Error::io(&path, e);
+        writeln!(w, "# Rig calib list with one line of data per calib:").map_err(io)?;
+        writeln!(w, "#   RIG_ID, NUM_SENSORS, REF_SENSOR_TYPE, REF_SENSOR_ID, SENSORS[] as (SENSOR_TYPE, SENSOR_ID, HAS_POSE, [QW, QX, QY, QZ, TX, TY, TZ])").map_err(io)?;
+        writeln!(w, "# Number of rigs: {}", model.rigs.len()).map_err(io)?;
+        for r in model.rigs.values() {
+            let n = r.ref_sensor.map_or(0, |_| 1 + r.sensors.len());
+            write!(w, "{} {n}", r.rig_id).map_err(io)?;
+            if let Some(s) = &r.ref_sensor {
+                write!(w, " {} {}", s.kind.name(), s.id).map_err(io)?;
+                for s in &r.sensors {
+                    write!(w, " {} {}", s.sensor.kind.name(), s.sensor.id).map_err(io)?;
+                    match &s.sensor_from_rig {
+                        Some(p) => write!(w, " 1 {}", pose_text(p)).map_err(io)?,
+                        None => write!(w, " 0").map_err(io)?,
+                    }
+                }
+            }
+            writeln!(w).map_err(io)?;
+        }
+        Ok(())
+    })?;
+    let path = dir.join("frames.txt");
+    write_atomic(&path, |w| {
+        let io = |e| Error::io(&path, e);
+        writeln!(w, "# Frame list with one line of data per frame:").map_err(io)?;
+        writeln!(w, "#   FRAME_ID, RIG_ID, QW, QX, QY, QZ, TX, TY, TZ, NUM_DATA_IDS, DATA_IDS[] as (SENSOR_TYPE, SENSOR_ID, DATA_ID)").map_err(io)?;
+        writeln!(w, "# Number of frames: {}", model.frames.len()).map_err(io)?;
+        for f in model.frames.values() {
+            write!(
+                w,
+                "{} {} {} {}",
+                f.frame_id,
+                f.rig_id,
+                pose_text(&f.rig_from_world),
+                f.data_ids.len()
+            )
+            .map_err(io)?;
+            for d in &f.data_ids {
+                write!(w, " {} {} {}", d.sensor.kind.name(), d.sensor.id, d.id).map_err(io)?;
+            }
+            writeln!(w).map_err(io)?;
+        }
+        Ok(())
+    })
+}
+
+/// Writes `cameras.txt`, `images.txt` and `points3D.txt` only (COLMAP 3.8's layout; rigs and
+/// frames are not written). Prefer [`write_text`].
 pub fn write_text_model(dir: &Path, model: &Reconstruction) -> Result<()> {
     let path = dir.join("cameras.txt");
     write_atomic(&path, |w| {
@@ -63,12 +132,13 @@ pub fn write_text_model(dir: &Path, model: &Reconstruction) -> Result<()> {
         )
         .map_err(io)?;
         for im in model.images.values() {
-            let q = im.cam_from_world.rotation.into_inner();
-            let t = im.cam_from_world.translation.vector;
             writeln!(
                 w,
-                "{} {} {} {} {} {} {} {} {} {}",
-                im.image_id, q.w, q.i, q.j, q.k, t.x, t.y, t.z, im.camera_id, im.name
+                "{} {} {} {}",
+                im.image_id,
+                pose_text(&im.cam_from_world),
+                im.camera_id,
+                im.name
             )
             .map_err(io)?;
             let mut first = true;
