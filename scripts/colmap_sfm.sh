@@ -2,7 +2,12 @@
 # Structure from motion with Debian's COLMAP (3.8, CPU only) on a folder of images:
 # feature extraction, matching, incremental mapping and text export.
 #
-#   scripts/colmap_sfm.sh IMAGES OUT
+#   scripts/colmap_sfm.sh [--pairs PAIRS.txt] IMAGES OUT
+#
+# --pairs PAIRS.txt: match only the listed image pairs (hloc's format: `name0 name1` per line,
+# names relative to IMAGES, `#` comments and blank lines ignored), through COLMAP's
+# `matches_importer --match_type pairs`, instead of the exhaustive/sequential matcher; e.g. the
+# output of `reloc-pdr pairs --top 50`.
 #
 # Writes OUT/database.db, OUT/sparse/<k>/ (COLMAP's binary models) and OUT/model/
 # {cameras,images,points3D}.txt: the text export of the largest model (most registered
@@ -14,12 +19,62 @@
 # Headless: runs with QT_QPA_PLATFORM=offscreen.
 set -euo pipefail
 
-if [ $# -ne 2 ]; then
-  echo "usage: $0 IMAGES OUT" >&2
+PAIRS=""
+ARGS=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --pairs)
+      if [ $# -lt 2 ]; then
+        echo "error: --pairs needs a file" >&2
+        exit 2
+      fi
+      PAIRS=$2
+      shift 2 ;;
+    --pairs=*)
+      PAIRS=${1#--pairs=}
+      shift ;;
+    -*)
+      echo "error: unknown option $1" >&2
+      echo "usage: $0 [--pairs PAIRS.txt] IMAGES OUT" >&2
+      exit 2 ;;
+    *)
+      ARGS+=("$1")
+      shift ;;
+  esac
+done
+if [ ${#ARGS[@]} -ne 2 ]; then
+  echo "usage: $0 [--pairs PAIRS.txt] IMAGES OUT" >&2
   exit 2
 fi
-IMAGES=$1
-OUT=$2
+IMAGES=${ARGS[0]}
+OUT=${ARGS[1]}
+if [ -n "$PAIRS" ]; then
+  if [ ! -f "$PAIRS" ]; then
+    echo "error: pairs file $PAIRS does not exist" >&2
+    exit 1
+  fi
+  # Absolute, so COLMAP finds it whatever its working directory.
+  PAIRS=$(cd "$(dirname "$PAIRS")" && pwd)/$(basename "$PAIRS")
+  # Every named image must exist: COLMAP would otherwise skip the pair silently.
+  lineno=0
+  while IFS= read -r line || [ -n "$line" ]; do
+    lineno=$((lineno + 1))
+    line=${line%%#*}
+    [ -z "${line// /}" ] && continue
+    read -r a b rest <<<"$line"
+    if [ -z "$b" ] || [ -n "$rest" ]; then
+      echo "error: $PAIRS:$lineno: expected two image names, got: $line" >&2
+      exit 1
+    fi
+    for n in "$a" "$b"; do
+      if [ ! -f "$IMAGES/$n" ]; then
+        echo "error: $PAIRS:$lineno: image $n is not in $IMAGES" >&2
+        exit 1
+      fi
+    done
+  done <"$PAIRS"
+  MATCHER=pairs
+fi
 if [ ! -d "$IMAGES" ]; then
   echo "error: image folder $IMAGES does not exist" >&2
   exit 1
@@ -66,11 +121,17 @@ case "$MATCHER" in
   exhaustive)
     run matcher exhaustive_matcher --database_path "$DB" \
       --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" ;;
+  pairs)
+    N_PAIRS=$(grep -cv '^[[:space:]]*\(#\|$\)' "$PAIRS" || true)
+    log "$N_PAIRS pairs from $PAIRS"
+    run matcher matches_importer --database_path "$DB" \
+      --match_list_path "$PAIRS" --match_type pairs \
+      --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" ;;
   sequential)
     run matcher sequential_matcher --database_path "$DB" --SequentialMatching.overlap 15 \
       --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" ;;
   *)
-    echo "error: MATCHER must be exhaustive or sequential, got $MATCHER" >&2
+    echo "error: MATCHER must be exhaustive or sequential (or use --pairs), got $MATCHER" >&2
     exit 1 ;;
 esac
 

@@ -439,7 +439,8 @@ fn replace_first_data_line(text: &str, f: impl Fn(&str) -> String) -> String {
 #[test]
 fn malformed_text_rows_name_file_line_and_field() {
     let r = synthetic(true);
-    let cases: Vec<(&str, Box<dyn Fn(&str) -> String>, &str)> = vec![
+    type Edit = Box<dyn Fn(&str) -> String>;
+    let cases: Vec<(&str, Edit, &str)> = vec![
         (
             "cameras.txt",
             Box::new(|l: &str| l.replacen("SIMPLE_PINHOLE", "FOV", 1)),
