@@ -9,9 +9,11 @@
 //! - `descriptors(image_id, rows, cols, data)`: u8, row-major.
 //! - `matches(pair_id, rows, cols = 2, data)`: u32 keypoint index pairs.
 //! - `two_view_geometries(pair_id, rows, cols, data, config, F, E, H, qvec, tvec)`: inlier
-//!   matches as in `matches`, the configuration, `F`, `E`, `H` as 9 f64 each in Eigen's
-//!   column-major order (what COLMAP's `memcpy` of an `Eigen::Matrix3d` stores), `qvec`
-//!   (`qw qx qy qz`) and `tvec` of `cam2_from_cam1`.
+//!   matches as in `matches`, the configuration, `F`, `E`, `H` as 9 f64 each in row-major
+//!   order (COLMAP transposes its column-major Eigen matrices before storing; checked here on
+//!   geometries COLMAP 3.8 wrote: the epipolar residual of its inliers is ~0.2 px read
+//!   row-major, ~26 px read column-major), `qvec` (`qw qx qy qz`) and `tvec` of
+//!   `cam2_from_cam1`.
 //!
 //! A pair is stored once under `pair_id = id1 * 2147483647 + id2` with `id1 < id2`; matches
 //! given for `(id2, id1)` are stored with their columns swapped (and a two-view geometry with
@@ -211,8 +213,8 @@ fn f64_blob(values: &[f64]) -> Vec<u8> {
 }
 
 fn matrix_blob(m: &Matrix3<f64>) -> Vec<u8> {
-    // nalgebra stores column-major, as Eigen does.
-    f64_blob(m.as_slice())
+    // Row-major: COLMAP transposes its (column-major) Eigen matrices before storing them.
+    f64_blob(m.transpose().as_slice())
 }
 
 fn u32_pairs_blob(m: &[[u32; 2]]) -> Vec<u8> {

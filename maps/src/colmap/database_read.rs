@@ -335,7 +335,7 @@ impl Database {
             let mat = |b: &[u8], field: &str| -> Result<Option<Matrix3<f64>>> {
                 match b.len() {
                     0 => Ok(None),
-                    72 => Ok(Some(Matrix3::from_column_slice(&f64s(b)))),
+                    72 => Ok(Some(Matrix3::from_row_slice(&f64s(b)))),
                     n => Err(bad(field, format!("{n} bytes, a 3x3 matrix has 72"))),
                 }
             };
