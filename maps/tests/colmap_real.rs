@@ -47,12 +47,12 @@ fn colmap_sfm_on_real_photos_reads_as_binary_text_and_database() {
     }
     // hloc-style pairs: each photo with its next two (9 pairs, one listed reversed).
     let mut pairs = String::from("# name0 name1\n");
-    for i in 0..SUBSET.len() {
-        for j in i + 1..(i + 3).min(SUBSET.len()) {
+    for (i, a) in SUBSET.iter().enumerate() {
+        for (j, b) in SUBSET.iter().enumerate().skip(i + 1).take(2) {
             if i == 0 && j == 1 {
-                pairs.push_str(&format!("{} {}\n", SUBSET[j], SUBSET[i]));
+                pairs.push_str(&format!("{b} {a}\n"));
             } else {
-                pairs.push_str(&format!("{} {}\n", SUBSET[i], SUBSET[j]));
+                pairs.push_str(&format!("{a} {b}\n"));
             }
         }
     }
