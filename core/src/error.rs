@@ -40,6 +40,18 @@ pub enum Error {
     /// A configuration value is out of range.
     #[error("config: {0}")]
     Config(String),
+    /// A neural-network model (or the ONNX Runtime library that runs it) is missing, unreadable,
+    /// or produced outputs of the wrong shape.
+    #[error("{path}: {message}")]
+    Model {
+        /// The model file (or runtime library) concerned.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// An OpenCV routine (geometric verification, ...) failed.
+    #[error("opencv: {0}")]
+    OpenCv(String),
 }
 
 impl Error {
@@ -61,6 +73,14 @@ impl Error {
     /// Shorthand for [`Error::Invalid`].
     pub fn invalid(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
         Error::Invalid {
+            path: path.into(),
+            message: message.into(),
+        }
+    }
+
+    /// Shorthand for [`Error::Model`].
+    pub fn model(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
+        Error::Model {
             path: path.into(),
             message: message.into(),
         }

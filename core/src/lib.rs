@@ -7,6 +7,7 @@
 #![warn(clippy::unwrap_used)]
 
 pub mod error;
+pub mod features;
 pub mod fusion;
 pub mod geometry;
 pub mod imu;
