@@ -109,18 +109,46 @@ fn l2_from_similarity(s: f32) -> f32 {
     (2.0 - 2.0 * s).max(0.0).sqrt()
 }
 
-/// Matches two sets of L2-normalised descriptors (row-major, `dim` each).
-/// Result sorted by `a`.
+/// The nearest neighbour of one descriptor of the first set in the second set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Neighbour {
+    /// Index of the nearest descriptor in the second set.
+    pub b: usize,
+    /// Dot product with it (cosine similarity).
+    pub similarity: f32,
+    /// Dot product with the second nearest (`-inf` when the second set has one descriptor).
+    pub second_similarity: f32,
+    /// True when this descriptor is also the nearest neighbour of `b` in the first set.
+    pub mutual: bool,
+}
+
+impl MatchConfig {
+    /// Whether a nearest neighbour passes this setting; its L2 distance when it does.
+    pub fn accept(&self, n: &Neighbour) -> Option<f32> {
+        if self.mutual && !n.mutual {
+            return None;
+        }
+        if self.min_similarity.is_some_and(|m| n.similarity <= m) {
+            return None;
+        }
+        let d1 = l2_from_similarity(n.similarity);
+        if let Some(ratio) = self.ratio {
+            if n.second_similarity.is_finite()
+                && d1 >= ratio * l2_from_similarity(n.second_similarity)
+            {
+                return None;
+            }
+        }
+        Some(d1)
+    }
+}
+
+/// For every descriptor of `a`, its nearest neighbour in `b` (row-major, `dim` each, unit
+/// norm). Empty when either set is empty.
 ///
 /// # Errors
-/// [`Error::Config`] when the slices are not multiples of `dim` or the config is invalid.
-pub fn match_descriptors(
-    a: &[f32],
-    b: &[f32],
-    dim: usize,
-    config: &MatchConfig,
-) -> Result<Vec<Match>> {
-    config.validate()?;
+/// [`Error::Config`] when the slices are not multiples of `dim`.
+pub fn nearest_neighbours(a: &[f32], b: &[f32], dim: usize) -> Result<Vec<Neighbour>> {
     if dim == 0 || !a.len().is_multiple_of(dim) || !b.len().is_multiple_of(dim) {
         return Err(Error::Config(format!(
             "descriptor sets of {} and {} values are not multiples of dimension {dim}",
@@ -135,7 +163,6 @@ pub fn match_descriptors(
     let av = ArrayView2::from_shape((na, dim), a).map_err(|e| Error::Config(e.to_string()))?;
     let bv = ArrayView2::from_shape((nb, dim), b).map_err(|e| Error::Config(e.to_string()))?;
     let bt = bv.t();
-    // Per block: the rows' best two, and for every column its best (similarity, row).
     let chunks: Vec<ArrayView2<'_, f32>> = av.axis_chunks_iter(Axis(0), BLOCK_ROWS).collect();
     let blocks: Vec<Block> = chunks
         .into_par_iter()
@@ -180,27 +207,48 @@ pub fn match_descriptors(
             }
         }
     }
-    let mut out = Vec::new();
-    for (i, rb) in blocks.iter().flat_map(|(rows, _)| rows.iter()).enumerate() {
-        if config.mutual && col_best[rb.best].1 != i {
-            continue;
-        }
-        if config.min_similarity.is_some_and(|m| rb.s1 <= m) {
-            continue;
-        }
-        let d1 = l2_from_similarity(rb.s1);
-        if let Some(ratio) = config.ratio {
-            if nb > 1 && d1 >= ratio * l2_from_similarity(rb.s2) {
-                continue;
-            }
-        }
-        out.push(Match {
-            a: i,
+    Ok(blocks
+        .iter()
+        .flat_map(|(rows, _)| rows.iter())
+        .enumerate()
+        .map(|(i, rb)| Neighbour {
             b: rb.best,
-            distance: d1,
-        });
-    }
-    Ok(out)
+            similarity: rb.s1,
+            second_similarity: rb.s2,
+            mutual: col_best[rb.best].1 == i,
+        })
+        .collect())
+}
+
+/// The matches among `neighbours` (from [`nearest_neighbours`]) that pass `config`, sorted
+/// by `a`.
+pub fn filter_matches(neighbours: &[Neighbour], config: &MatchConfig) -> Vec<Match> {
+    neighbours
+        .iter()
+        .enumerate()
+        .filter_map(|(a, n)| {
+            config.accept(n).map(|distance| Match {
+                a,
+                b: n.b,
+                distance,
+            })
+        })
+        .collect()
+}
+
+/// Matches two sets of L2-normalised descriptors (row-major, `dim` each).
+/// Result sorted by `a`.
+///
+/// # Errors
+/// [`Error::Config`] when the slices are not multiples of `dim` or the config is invalid.
+pub fn match_descriptors(
+    a: &[f32],
+    b: &[f32],
+    dim: usize,
+    config: &MatchConfig,
+) -> Result<Vec<Match>> {
+    config.validate()?;
+    Ok(filter_matches(&nearest_neighbours(a, b, dim)?, config))
 }
 
 /// Matches the descriptors of two images.
