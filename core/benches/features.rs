@@ -10,6 +10,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use ort::value::Tensor;
+use reloc_pdr_core::features::decode::{decode, DenseMap};
+use reloc_pdr_core::features::runtime::open_session;
 use reloc_pdr_core::features::{
     match_features, Extractor, ExtractorConfig, FeatureKind, Features, GrayImage, LocalFeatures,
     MatchConfig,
@@ -59,8 +62,28 @@ fn bench(c: &mut Criterion) {
             b.iter(|| black_box(ex.extract(&img).expect("extracts")))
         });
     }
+    // The decoder alone (no network) on XFeat's outputs for the same image.
+    let mut session = open_session(&model, 1).expect("model opens");
+    let input = Tensor::from_array(([1usize, 1, 480, 640], img.data().to_vec())).expect("tensor");
+    let out = session.run(ort::inputs!["image" => input]).expect("runs");
+    let grab = |name: &str| {
+        let (_, d) = out[name].try_extract_tensor::<f32>().expect("f32 output");
+        d.to_vec()
+    };
+    let (logits, desc, rel) = (
+        grab("keypoint_logits"),
+        grab("descriptors"),
+        grab("reliability"),
+    );
+    let lm = DenseMap::new(65, 60, 80, &logits).expect("logits");
+    let dm = DenseMap::new(64, 60, 80, &desc).expect("descriptors");
+    let rm = DenseMap::new(1, 60, 80, &rel).expect("reliability");
+    let preset = FeatureKind::XFeat.decoder_preset();
+    group.bench_function("xfeat_decode_only_640x480", |b| {
+        b.iter(|| black_box(decode(&lm, &dm, Some(&rm), &preset, 640, 480).expect("decodes")))
+    });
     let mut ex = Extractor::new(&ExtractorConfig {
-        model: Some(model),
+        model: Some(model.clone()),
         ..ExtractorConfig::new(FeatureKind::XFeat)
     })
     .expect("model opens");

@@ -120,3 +120,45 @@ fn a_model_of_the_wrong_kind_is_refused() {
         "{msg}"
     );
 }
+
+#[test]
+fn keypoint_counts_on_the_apriltag_photos() {
+    let (Some(model), Some(dt), Some(c)) = (
+        shared_path("models/xfeat.onnx"),
+        shared_path("data/apriltag/dt-apriltags"),
+        shared_path("data/apriltag/apriltag-c"),
+    ) else {
+        return;
+    };
+    let mut ex = xfeat(&model);
+    let mut files: Vec<PathBuf> = [dt, c]
+        .iter()
+        .flat_map(|d| std::fs::read_dir(d).unwrap().map(|e| e.unwrap().path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "png" || e == "jpg"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 12);
+    for p in &files {
+        let f = ex.extract_path(p).unwrap();
+        eprintln!(
+            "{}: {}x{}, {} keypoints",
+            p.file_name().unwrap().to_string_lossy(),
+            f.width,
+            f.height,
+            f.len()
+        );
+        assert!(
+            f.len() >= MIN_KEYPOINTS_TAG_PHOTO,
+            "{}: {}",
+            p.display(),
+            f.len()
+        );
+        assert!(f
+            .keypoints
+            .iter()
+            .all(|k| k.x < f.width as f32 && k.y < f.height as f32));
+    }
+}
+
+/// About half the fewest keypoints measured on these 12 photos (1942, `test_image_multiple_02`).
+const MIN_KEYPOINTS_TAG_PHOTO: usize = 1000;
