@@ -1,6 +1,6 @@
 //! Prints keypoint counts and extraction times of XFeat (or `--superpoint MODEL`) on images.
 //!
-//! `cargo run --release -p reloc-pdr-core --example extract_features -- [--model M] [--superpoint] IMG...`
+//! `cargo run --release -p reloc-pdr-core --example extract_features -- [--model M] [--threads N] [--superpoint] IMG...`
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -11,16 +11,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1).peekable();
     let mut kind = FeatureKind::XFeat;
     let mut model = None;
+    let mut threads = reloc_pdr_core::features::runtime::DEFAULT_INTRA_THREADS;
     let mut images = Vec::new();
     while let Some(a) = args.next() {
         match a.as_str() {
             "--superpoint" => kind = FeatureKind::SuperPoint,
             "--model" => model = args.next().map(PathBuf::from),
+            "--threads" => threads = args.next().and_then(|t| t.parse().ok()).unwrap_or(threads),
             _ => images.push(PathBuf::from(a)),
         }
     }
     let cfg = ExtractorConfig {
         model,
+        intra_threads: threads,
         ..ExtractorConfig::new(kind)
     };
     let mut ex = Extractor::new(&cfg)?;
