@@ -18,7 +18,9 @@ use reloc_pdr_eval::estimate::Estimate;
 use reloc_pdr_eval::evaluate::{evaluate, EstimateResult, EvalConfig};
 use reloc_pdr_eval::reference::{read_humolire, RefPoint, Reference, ReferenceFormat};
 use reloc_pdr_eval::synthetic::imu_model::{ImuErrorConfig, STANDARD_GRAVITY};
-use reloc_pdr_eval::synthetic::walk::{simulate_walk, Route, Walk, WalkConfig, Waypoint};
+use reloc_pdr_eval::synthetic::walk::{
+    simulate_walk, HoldConfig, Route, Walk, WalkConfig, Waypoint,
+};
 use reloc_pdr_eval::synthetic::world::{WorldDescription, BUILTIN_SCENARIOS};
 
 fn corridor() -> WorldDescription {
@@ -29,9 +31,16 @@ fn corridor_route() -> Route {
     corridor().route
 }
 
+/// An ideal IMU and a hand that is exactly still while standing (no standing sway, no tremor).
 fn noise_free() -> WalkConfig {
     WalkConfig {
         imu: ImuErrorConfig::noise_free(),
+        hold: HoldConfig {
+            standing_sway_fraction: 0.0,
+            tremor_position_sd_m: 0.0,
+            tremor_angle_sd_deg: 0.0,
+            ..HoldConfig::default()
+        },
         ..WalkConfig::default()
     }
 }
@@ -98,6 +107,90 @@ fn gait_figures(samples: &[ImuSample], rate_hz: f64, t0: f64, t1: f64) -> (f64, 
     (f, mean_sd(&magnitude).1)
 }
 
+/// Share of the |a| power (DFT on a 0.1 Hz grid, mean removed) in `[band.0, band.1]` Hz out of
+/// `[0.5, band.1]` Hz: the heel-strike impact content.
+fn band_fraction(x: &[f64], rate_hz: f64, band: (f64, f64)) -> f64 {
+    let (m, _) = mean_sd(x);
+    let power = |f: f64| {
+        let w = std::f64::consts::TAU * f / rate_hz;
+        let (mut re, mut im) = (0.0, 0.0);
+        for (k, v) in x.iter().enumerate() {
+            let (s, c) = (w * k as f64).sin_cos();
+            re += (v - m) * c;
+            im += (v - m) * s;
+        }
+        re * re + im * im
+    };
+    let (mut high, mut all) = (0.0, 0.0);
+    let mut f = 0.5;
+    while f <= band.1 {
+        let p = power(f);
+        all += p;
+        if f >= band.0 {
+            high += p;
+        }
+        f += 0.1;
+    }
+    high / all
+}
+
+/// |a| features over `[t0, t1]`: step frequency, std, median peak height above g and median
+/// half-height width of the peaks (one peak per step period), and the impact band's share.
+struct Features {
+    freq: f64,
+    sd: f64,
+    peak: f64,
+    width_ms: f64,
+    impact: f64,
+}
+
+fn features(samples: &[ImuSample], rate_hz: f64, t0: f64, t1: f64) -> Features {
+    let (freq, sd) = gait_figures(samples, rate_hz, t0, t1);
+    let magnitude: Vec<f64> = samples
+        .iter()
+        .filter(|s| s.t >= t0 && s.t <= t1)
+        .map(|s| norm(&s.acc))
+        .collect();
+    let (mean, _) = mean_sd(&magnitude);
+    let period = (rate_hz / freq).round() as usize;
+    let (mut peaks, mut widths) = (Vec::new(), Vec::new());
+    for w in magnitude.chunks(period).filter(|w| w.len() == period) {
+        let (i, &max) = w
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .unwrap();
+        peaks.push(max - STANDARD_GRAVITY);
+        let half = 0.5 * (max + mean);
+        let left = w[..i].iter().rev().take_while(|v| **v > half).count();
+        let right = w[i + 1..].iter().take_while(|v| **v > half).count();
+        widths.push((left + right + 1) as f64 * 1e3 / rate_hz);
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    Features {
+        freq,
+        sd,
+        peak: median(&mut peaks),
+        width_ms: median(&mut widths),
+        impact: band_fraction(&magnitude, rate_hz, (4.0, 20.0)),
+    }
+}
+
+fn print_features(label: &str, f: &Features) {
+    println!(
+        "{label}: step frequency {:.2} Hz, std |a| {:.2} m/s², median peak {:.2} m/s² above g, \
+         peak half-height width {:.0} ms, |a| power in 4-20 Hz {:.1} %",
+        f.freq,
+        f.sd,
+        f.peak,
+        f.width_ms,
+        100.0 * f.impact
+    );
+}
+
 /// Gyroscope white-noise density, rad/s/√Hz, from the robust spread (1.4826 × MAD) of second
 /// differences `x[k+1] − 2x[k] + x[k−1]` (variance 6σ² for white noise; slow motion contributes
 /// little at high rates), averaged over the axes, for samples at `rate_hz`. Repeated readings
@@ -149,6 +242,36 @@ fn at_rest_the_accelerometer_reads_g_and_the_gyro_zero() {
     let pitch = s.acc[1].atan2(s.acc[2]).to_degrees();
     assert!((20.0..=40.0).contains(&pitch), "pitch {pitch}°");
     assert!(s.acc[0].abs() < 1e-6);
+}
+
+/// With the default holding a standing phone is not still: sway and tremor move it a little
+/// (gyro about 0.5-1 °/s, |a| within a few 0.01 m/s² of g), as a hand-held phone does.
+#[test]
+fn a_hand_held_phone_is_not_still_while_standing() {
+    let config = WalkConfig {
+        imu: ImuErrorConfig::noise_free(),
+        ..WalkConfig::default()
+    };
+    let walk = simulate_walk(&config, &corridor_route(), 1).unwrap();
+    let (t0, t1) = walk.still_periods[0];
+    let still: Vec<&ImuSample> = walk.imu.iter().filter(|s| s.t > t0 && s.t < t1).collect();
+    let gyro: Vec<f64> = still.iter().map(|s| norm(&s.gyro)).collect();
+    let acc: Vec<f64> = still
+        .iter()
+        .map(|s| norm(&s.acc) - STANDARD_GRAVITY)
+        .collect();
+    let (g_mean, _) = mean_sd(&gyro);
+    let (_, a_sd) = mean_sd(&acc);
+    println!(
+        "standing, ideal IMU: mean |gyro| {:.3} °/s, std |a| {a_sd:.4} m/s²",
+        g_mean.to_degrees()
+    );
+    assert!(
+        (0.1..3.0).contains(&g_mean.to_degrees()),
+        "{}",
+        g_mean.to_degrees()
+    );
+    assert!((0.002..0.3).contains(&a_sd), "{a_sd}");
 }
 
 #[test]
@@ -247,7 +370,11 @@ fn a_walk_is_deterministic_per_seed() {
     assert_eq!(a.poses, b.poses);
     assert_ne!(a.steps, c.steps);
     // Switching the IMU errors off leaves the walk itself unchanged.
-    let d = simulate_walk(&noise_free(), &route, 11).unwrap();
+    let ideal_imu = WalkConfig {
+        imu: ImuErrorConfig::noise_free(),
+        ..WalkConfig::default()
+    };
+    let d = simulate_walk(&ideal_imu, &route, 11).unwrap();
     assert_eq!(a.steps, d.steps);
     assert_eq!(a.poses, d.poses);
     assert_ne!(a.imu, d.imu);
@@ -320,6 +447,14 @@ fn synthetic_gait_is_of_the_same_order_as_the_real_humolire_walk() {
         walk.steps[5].t,
         walk.steps[60].t,
     );
+    let syn = features(
+        &synthetic.samples,
+        synthetic.rate_hz,
+        walk.steps[5].t,
+        walk.steps[60].t,
+    );
+    print_features("synthetic corridor seed 4, steps 5-60", &syn);
+    assert!(syn.impact > 0.01, "no impact content: {}", syn.impact);
     let still: Vec<[f64; 3]> = walk
         .imu
         .iter()
@@ -345,6 +480,36 @@ fn synthetic_gait_is_of_the_same_order_as_the_real_humolire_walk() {
         real.rate_hz,
         marks[1],
         marks[marks.len() - 2],
+    );
+    let real_features = features(
+        &real.samples,
+        real.rate_hz,
+        marks[1],
+        marks[marks.len() - 2],
+    );
+    print_features("humolire straight", &real_features);
+    for name in ["square_2x", "weinberg_1f"] {
+        let d = shared_path(&format!("data/humolire/user1/{name}")).unwrap();
+        let rec = imu::load(&d, None, 100.0).unwrap();
+        let r = read_humolire(&d).unwrap();
+        let m: Vec<f64> = r.points.iter().map(|p| p.t).collect();
+        print_features(
+            &format!("humolire {name}"),
+            &features(&rec.samples, rec.rate_hz, m[1], m[m.len() - 2]),
+        );
+    }
+    // Impact content and peak height of the same order as the real walk's (factor 3).
+    assert!(
+        (1.0 / 3.0..3.0).contains(&(syn.impact / real_features.impact)),
+        "impact share {} vs {}",
+        syn.impact,
+        real_features.impact
+    );
+    assert!(
+        (1.0 / 3.0..3.0).contains(&(syn.peak / real_features.peak)),
+        "peak {} vs {}",
+        syn.peak,
+        real_features.peak
     );
     let raw = imu::read_raw(&dir, imu::ImuFormat::Humolire).unwrap();
     let raw_gyro = raw.gyro.unwrap();
@@ -454,7 +619,7 @@ fn dense_errors(walk: &Walk, steps: &[Step], result: &EstimateResult) -> Vec<f64
 }
 
 #[test]
-fn pdr_on_the_corridor_walk_counts_steps_within_one_percent_with_humolire_like_drift() {
+fn pdr_on_the_corridor_walk_counts_steps_within_two_percent_with_humolire_like_drift() {
     let tmp = tempfile::tempdir().unwrap();
     let world = corridor();
     let mut drifts = Vec::new();
@@ -496,7 +661,9 @@ fn pdr_on_the_corridor_walk_counts_steps_within_one_percent_with_humolire_like_d
             100.0 * final_error / d,
             result.loop_error,
         );
-            assert!(count_error <= 0.01, "step count {detected} vs {truth}");
+            // With heel-strike transients, a lagging vertical minimum and hand tremor the count is
+            // no longer perfect; the goal of the project is 2 %.
+            assert!(count_error <= 0.02, "step count {detected} vs {truth}");
             drifts.push(100.0 * result.stats.rmse / d);
             // Loose drift band: PDR drifts (the IMU errors and gait variation matter), but by a few %
             // of distance, not tens.

@@ -44,187 +44,28 @@
 //! Lateral: the COM shifts over the stance foot once per stride, `y = lateral_sway_m · w(t) ·
 //! sin(πΦ)`. `w(t)` is a C² envelope that rises from 0 over the first step of a bout and falls
 //! back to 0 over the last one; it gates every walking oscillation (also the hand's, in
-//! `walk.rs`), so the walker is exactly still between bouts.
+//! `holding.rs`), so the body is still between bouts (the hand is not: see `holding.rs`).
+//!
+//! Vertical minimum: the COM is lowest in mid double support, not at the heel strike; the
+//! shape is evaluated at `Φ − λ w(t)` with `λ = vertical_min_lag_steps` (default 0.1 step,
+//! about 55 ms at 1.8 steps/s), gated by the envelope so standing stays at mid-stance height.
+//!
+//! Heel-strike impact: each heel strike `t_k` adds a transient at the hand,
+//! `z += A h(t − t_k)`, `h(τ) = (τ/τd)³ e^(−τ/τd) sin(2π f τ)` (zero before the strike, C² at
+//! it), scaled so that its peak acceleration is `impact_accel_mps2` (default 3 m/s², at
+//! `f = impact_freq_hz` = 15 Hz, `τd = impact_decay_s` = 10 ms: the peak comes 20-40 ms after the
+//! strike), plus a forward braking part `−impact_forward_ratio · A h`. Its displacement is below
+//! 1 mm, so the step lengths stay exact.
 
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
-use serde::{Deserialize, Serialize};
 
 use reloc_pdr_core::{Error, Result};
 
+pub use super::config::GaitConfig;
 use super::curves::{smootherstep, C2Curve};
 
-/// Parameters of the gait model (see the module docs for the model).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct GaitConfig {
-    /// Body height, metres.
-    pub height_m: f64,
-    /// Leg length (greater trochanter height) as a fraction of body height (anthropometric
-    /// tables: about 0.53).
-    pub leg_length_per_height: f64,
-    /// Walk ratio (step length / cadence in steps/min) per metre of body height, m·min/step/m.
-    pub walk_ratio_per_height: f64,
-    /// Mean cadence of the walk, steps/s.
-    pub cadence_mean_hz: f64,
-    /// Lowest cadence, steps/s.
-    pub cadence_min_hz: f64,
-    /// Highest cadence, steps/s.
-    pub cadence_max_hz: f64,
-    /// Standard deviation of the slow cadence wander, steps/s.
-    pub cadence_slow_sd_hz: f64,
-    /// Correlation length of the slow cadence wander, steps.
-    pub cadence_slow_corr_steps: f64,
-    /// Step-to-step coefficient of variation of the step time.
-    pub step_time_cv: f64,
-    /// Step-to-step coefficient of variation of the step length.
-    pub step_length_cv: f64,
-    /// Step-length factor for steps taken on a turn.
-    pub turn_step_factor: f64,
-    /// Length factor of the first step from standing.
-    pub first_step_length_factor: f64,
-    /// Duration factor of the first step from standing (gait initiation is slower).
-    pub first_step_time_factor: f64,
-    /// Length factor of the last step before standing.
-    pub last_step_length_factor: f64,
-    /// Time from the last heel strike until the walker stands upright, in step times.
-    pub settle_step_fraction: f64,
-    /// Fraction of the inverted-pendulum COM drop that remains after the determinants of gait.
-    pub excursion_gain: f64,
-    /// Step-to-step coefficient of variation of the COM drop.
-    pub excursion_cv: f64,
-    /// Weights of harmonics 1, 2, 3 of the pendulum arc (double support rounds the cusp).
-    pub vertical_harmonics: [f64; 3],
-    /// Forward speed oscillation per unit of the vertical shape, β (dimensionless).
-    pub forward_speed_coupling: f64,
-    /// Lateral COM sway amplitude, metres.
-    pub lateral_sway_m: f64,
-}
-
-impl Default for GaitConfig {
-    /// A 1.75 m adult at a normal indoor pace: 1.8 steps/s, about 0.7 m steps, 1.25 m/s.
-    fn default() -> Self {
-        Self {
-            height_m: 1.75,
-            leg_length_per_height: 0.53,
-            walk_ratio_per_height: 0.0037,
-            cadence_mean_hz: 1.8,
-            cadence_min_hz: 1.6,
-            cadence_max_hz: 2.0,
-            cadence_slow_sd_hz: 0.07,
-            cadence_slow_corr_steps: 30.0,
-            step_time_cv: 0.025,
-            step_length_cv: 0.03,
-            turn_step_factor: 0.85,
-            first_step_length_factor: 0.6,
-            first_step_time_factor: 1.25,
-            last_step_length_factor: 0.8,
-            settle_step_fraction: 0.6,
-            excursion_gain: 0.6,
-            excursion_cv: 0.08,
-            vertical_harmonics: [1.0, 0.45, 0.2],
-            forward_speed_coupling: 0.2,
-            lateral_sway_m: 0.02,
-        }
-    }
-}
-
-impl GaitConfig {
-    /// Checks every value is finite and in its physical range.
-    pub fn validate(&self) -> Result<()> {
-        let positive = [
-            ("gait.height_m", self.height_m),
-            ("gait.leg_length_per_height", self.leg_length_per_height),
-            ("gait.walk_ratio_per_height", self.walk_ratio_per_height),
-            ("gait.cadence_min_hz", self.cadence_min_hz),
-            ("gait.cadence_slow_corr_steps", self.cadence_slow_corr_steps),
-            ("gait.turn_step_factor", self.turn_step_factor),
-            (
-                "gait.first_step_length_factor",
-                self.first_step_length_factor,
-            ),
-            ("gait.first_step_time_factor", self.first_step_time_factor),
-            ("gait.last_step_length_factor", self.last_step_length_factor),
-            ("gait.settle_step_fraction", self.settle_step_fraction),
-        ];
-        for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(Error::Config(format!("{name} must be > 0, got {v}")));
-            }
-        }
-        let non_negative = [
-            ("gait.cadence_slow_sd_hz", self.cadence_slow_sd_hz),
-            ("gait.step_time_cv", self.step_time_cv),
-            ("gait.step_length_cv", self.step_length_cv),
-            ("gait.excursion_gain", self.excursion_gain),
-            ("gait.excursion_cv", self.excursion_cv),
-            ("gait.forward_speed_coupling", self.forward_speed_coupling),
-            ("gait.lateral_sway_m", self.lateral_sway_m),
-            ("gait.vertical_harmonics[0]", self.vertical_harmonics[0]),
-            ("gait.vertical_harmonics[1]", self.vertical_harmonics[1]),
-            ("gait.vertical_harmonics[2]", self.vertical_harmonics[2]),
-        ];
-        for (name, v) in non_negative {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::Config(format!("{name} must be >= 0, got {v}")));
-            }
-        }
-        if !(self.cadence_min_hz <= self.cadence_mean_hz
-            && self.cadence_mean_hz <= self.cadence_max_hz
-            && self.cadence_max_hz.is_finite())
-        {
-            return Err(Error::Config(format!(
-                "gait: need cadence_min_hz <= cadence_mean_hz <= cadence_max_hz, got {} {} {}",
-                self.cadence_min_hz, self.cadence_mean_hz, self.cadence_max_hz
-            )));
-        }
-        if self.vertical_harmonics[0] <= 0.0 {
-            return Err(Error::Config(
-                "gait.vertical_harmonics[0] (the fundamental) must be > 0".into(),
-            ));
-        }
-        if self.forward_speed_coupling >= MAX_FORWARD_COUPLING {
-            return Err(Error::Config(format!(
-                "gait.forward_speed_coupling must be < {MAX_FORWARD_COUPLING} (the walker would \
-                 move backwards), got {}",
-                self.forward_speed_coupling
-            )));
-        }
-        if self.step_length_m(self.cadence_max_hz) * self.first_step_length_factor.max(1.0)
-            >= 2.0 * self.leg_length_m()
-        {
-            return Err(Error::Config(
-                "gait: step length exceeds twice the leg length (walk_ratio_per_height too large)"
-                    .into(),
-            ));
-        }
-        Ok(())
-    }
-
-    /// Leg length, metres.
-    pub fn leg_length_m(&self) -> f64 {
-        self.leg_length_per_height * self.height_m
-    }
-
-    /// Nominal step length at a cadence (steps/s), metres: the walk-ratio relation.
-    pub fn step_length_m(&self, cadence_hz: f64) -> f64 {
-        self.walk_ratio_per_height * self.height_m * SECONDS_PER_MINUTE * cadence_hz
-    }
-
-    /// COM drop at double support for a step of length `step_m`, metres (inverted pendulum
-    /// reduced by `excursion_gain`).
-    pub fn com_drop_m(&self, step_m: f64) -> f64 {
-        let l = self.leg_length_m();
-        let half = (0.5 * step_m).min(l);
-        self.excursion_gain * (l - (l * l - half * half).sqrt())
-    }
-}
-
-/// Seconds per minute (walk ratio is defined with cadence in steps/min).
-const SECONDS_PER_MINUTE: f64 = 60.0;
-/// Above this forward coupling the COM speed could turn negative.
-const MAX_FORWARD_COUPLING: f64 = 0.5;
 /// Shortest walking bout (between stops), metres: at least a few steps.
 pub const MIN_BOUT_M: f64 = 1.5;
 
@@ -255,6 +96,8 @@ pub(crate) struct Bout {
     fall: (f64, f64),
     /// First heel strike (envelope rise ends).
     rise_end: f64,
+    /// Every heel strike of the bout (impact transients).
+    strikes: Vec<f64>,
 }
 
 /// The COM state at one instant.
@@ -270,6 +113,10 @@ pub(crate) struct GaitState {
     pub(crate) phase: f64,
     /// Walking envelope 0..1 (0 when standing).
     pub(crate) envelope: f64,
+    /// Vertical displacement of the heel-strike impact transients at the hand, metres.
+    pub(crate) impact_vertical: f64,
+    /// Forward displacement of the impact transients at the hand, metres.
+    pub(crate) impact_forward: f64,
 }
 
 /// The gait of a whole walk: bouts separated by still periods.
@@ -280,6 +127,42 @@ pub(crate) struct Gait {
     norm: f64,
     forward_coupling: f64,
     lateral_sway_m: f64,
+    /// Lag of the vertical minimum behind the heel strike, steps.
+    lag: f64,
+    /// Impact displacement amplitude (metres) for the configured peak acceleration.
+    impact_amp: f64,
+    impact_omega: f64,
+    impact_decay: f64,
+    impact_forward_ratio: f64,
+}
+
+/// The impact transient's duration, in decay time constants (beyond it the envelope is below
+/// 2e-5 of its peak).
+const IMPACT_SPAN_DECAYS: f64 = 20.0;
+
+/// Unit impact displacement `h(τ) = (τ/τd)³ e^(−τ/τd) sin(ωτ)` for τ >= 0 (0 before): C² at the
+/// heel strike, upward acceleration first, then damped ringing.
+fn impact_shape(tau: f64, omega: f64, decay: f64) -> f64 {
+    if tau <= 0.0 || tau >= IMPACT_SPAN_DECAYS * decay {
+        return 0.0;
+    }
+    let x = tau / decay;
+    x * x * x * (-x).exp() * (omega * tau).sin()
+}
+
+/// Peak |h''| of the unit impact (numerically, on a fine grid).
+fn impact_peak_accel(omega: f64, decay: f64) -> f64 {
+    let h = decay / 400.0;
+    let n = (IMPACT_SPAN_DECAYS * decay / h) as usize;
+    (1..n)
+        .map(|i| {
+            let t = i as f64 * h;
+            ((impact_shape(t + h, omega, decay) - 2.0 * impact_shape(t, omega, decay)
+                + impact_shape(t - h, omega, decay))
+                / (h * h))
+                .abs()
+        })
+        .fold(0.0, f64::max)
 }
 
 /// Plans one bout's steps and builds its curves.
@@ -325,12 +208,24 @@ impl Gait {
     pub(crate) fn new(config: &GaitConfig) -> Self {
         let harmonics = config.vertical_harmonics;
         let norm = shape_raw(&harmonics, 0.0);
+        let impact_omega = std::f64::consts::TAU * config.impact_freq_hz;
+        let peak = impact_peak_accel(impact_omega, config.impact_decay_s);
+        let impact_amp = if peak > 0.0 {
+            config.impact_accel_mps2 / peak
+        } else {
+            0.0
+        };
         Self {
             bouts: Vec::new(),
             harmonics,
             norm,
             forward_coupling: config.forward_speed_coupling,
             lateral_sway_m: config.lateral_sway_m,
+            lag: config.vertical_min_lag_steps,
+            impact_amp,
+            impact_omega,
+            impact_decay: config.impact_decay_s,
+            impact_forward_ratio: config.impact_forward_ratio,
         }
     }
 
@@ -441,6 +336,7 @@ impl Gait {
             step_length,
             fall: (times[n - 2], times[n - 1]),
             rise_end: times[0],
+            strikes: times.clone(),
         });
         let steps = times
             .iter()
@@ -458,6 +354,8 @@ impl Gait {
             lateral: 0.0,
             phase: -0.5,
             envelope: 0.0,
+            impact_vertical: 0.0,
+            impact_forward: 0.0,
         };
         // The last bout that started at or before t.
         let idx = self.bouts.partition_point(|b| b.t_start <= t);
@@ -471,17 +369,39 @@ impl Gait {
         let phase = bout.phase.eval(t);
         let envelope = smootherstep((t - bout.t_start) / (bout.rise_end - bout.t_start))
             * (1.0 - smootherstep((t - bout.fall.0) / (bout.fall.1 - bout.fall.0)));
+        // The vertical minimum lags the heel strike by `lag` steps while walking (the shift is
+        // gated by the envelope so that standing stays at mid-stance height); the forward term
+        // stays zero at every heel strike, so the step lengths are exact.
+        let shift = self.lag * envelope;
         let forward = self.forward_coupling
             * bout.step_length.eval(t)
             * envelope
-            * self.shape_integral(phase);
+            * (self.shape_integral(phase - shift) - self.shape_integral(-shift));
+        let impact = self.impact_at(bout, t);
         GaitState {
             s: (bout.progress.eval(t) + forward).clamp(bout.s_start, bout.s_end),
-            vertical: -bout.drop.eval(t) * self.shape(phase),
+            vertical: -bout.drop.eval(t) * self.shape(phase - shift),
             lateral: self.lateral_sway_m * envelope * (std::f64::consts::PI * phase).sin(),
             phase,
             envelope,
+            impact_vertical: impact,
+            impact_forward: -self.impact_forward_ratio * impact,
         }
+    }
+
+    /// Sum of the impact transients of the bout's heel strikes at time `t` (unit: metres of
+    /// vertical displacement).
+    fn impact_at(&self, bout: &Bout, t: f64) -> f64 {
+        if self.impact_amp == 0.0 {
+            return 0.0;
+        }
+        let span = IMPACT_SPAN_DECAYS * self.impact_decay;
+        let first = bout.strikes.partition_point(|&s| s < t - span);
+        bout.strikes[first..]
+            .iter()
+            .take_while(|&&s| s < t)
+            .map(|&s| self.impact_amp * impact_shape(t - s, self.impact_omega, self.impact_decay))
+            .sum()
     }
 
     /// Vertical shape g(Φ): 1 at heel strike, 0 at mid-stance.
@@ -543,6 +463,44 @@ mod tests {
             .add_bout(&config, &request, &mut cadence, &mut rng)
             .unwrap();
         (gait, steps, t_end)
+    }
+
+    #[test]
+    fn impact_peaks_at_the_configured_acceleration_after_the_heel_strike() {
+        let config = GaitConfig::default();
+        let (gait, steps, _) = straight_bout(5, 20.0);
+        let k = steps.len() / 2;
+        let t0 = steps[k].t;
+        let h = 1e-4;
+        let bout = &gait.bouts[0];
+        let accel = |t: f64| {
+            (gait.impact_at(bout, t + h) - 2.0 * gait.impact_at(bout, t)
+                + gait.impact_at(bout, t - h))
+                / (h * h)
+        };
+        let (mut peak, mut t_peak) = (0.0_f64, 0.0);
+        let mut t = t0 - 0.05;
+        while t < t0 + 0.3 {
+            if accel(t).abs() > peak {
+                peak = accel(t).abs();
+                t_peak = t;
+            }
+            t += 1e-4;
+        }
+        assert!(
+            (peak / config.impact_accel_mps2 - 1.0).abs() < 0.02,
+            "{peak}"
+        );
+        assert!(t_peak > t0 && t_peak < t0 + 0.1, "{t_peak} vs {t0}");
+        assert_eq!(gait.impact_at(bout, t0), 0.0);
+        // The vertical minimum lags the heel strike.
+        let lowest = (0..400)
+            .map(|i| t0 - 0.1 + i as f64 * 1e-3)
+            .min_by(|a, b| gait.state(*a).vertical.total_cmp(&gait.state(*b).vertical))
+            .unwrap();
+        let step_time = steps[k + 1].t - t0;
+        let lag = (lowest - t0) / step_time;
+        assert!((lag - config.vertical_min_lag_steps).abs() < 0.03, "{lag}");
     }
 
     #[test]

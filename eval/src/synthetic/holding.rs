@@ -19,16 +19,17 @@
 //!
 //! Hand sway is band-limited noise (a sum of 8 sinusoids with random frequencies in
 //! `hand_band_hz` and random phases, standard deviation `hand_position_sd_m` / `hand_angle_sd_deg`),
-//! gated by the walking envelope like every other oscillation.
+//! at full strength while walking and at `standing_sway_fraction` (default 0.3) while standing
+//! (a held phone is never still). Physiological tremor (the same kind of noise in
+//! `tremor_band_hz`, default 8-12 Hz, σ = `tremor_position_sd_m` = 10 µm and
+//! `tremor_angle_sd_deg` = 0.01°, i.e. about 0.04 m/s² and 0.6 °/s) is always on.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector2, Vector3};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
-use serde::{Deserialize, Serialize};
 
-use reloc_pdr_core::{Error, Result};
-
+pub use super::config::HoldConfig;
 use super::gait::GaitState;
 use super::walk_path::PathPoint;
 
@@ -36,110 +37,6 @@ use super::walk_path::PathPoint;
 const NOISE_COMPONENTS: usize = 8;
 /// Shapes the pitch wander: θ = mid + half-range · (2/π) · atan(PITCH_SPREAD · p), p ~ N(0, 1).
 const PITCH_SPREAD: f64 = 1.5;
-
-/// How the phone is held (see the module docs).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct HoldConfig {
-    /// Phone height above the floor while standing, metres.
-    pub height_m: f64,
-    /// Phone ahead of the body axis, metres.
-    pub forward_m: f64,
-    /// Phone left (+) or right (−) of the body axis, metres.
-    pub lateral_m: f64,
-    /// Fraction of the COM's vertical motion that reaches the phone.
-    pub vertical_gain: f64,
-    /// Lowest pitch of the phone's +y axis above the horizontal, degrees.
-    pub pitch_min_deg: f64,
-    /// Highest pitch, degrees.
-    pub pitch_max_deg: f64,
-    /// Typical distance over which the pitch wanders between its bounds, metres.
-    pub pitch_wander_m: f64,
-    /// Pitch bob once per step, amplitude, degrees.
-    pub pitch_bob_deg: f64,
-    /// Roll sway once per stride, amplitude, degrees.
-    pub roll_sway_deg: f64,
-    /// Yaw sway (trunk rotation) once per stride, amplitude, degrees.
-    pub yaw_sway_deg: f64,
-    /// Constant yaw of the phone relative to the direction of travel, standard deviation, degrees.
-    pub yaw_offset_sd_deg: f64,
-    /// Hand sway of the position, standard deviation per axis, metres.
-    pub hand_position_sd_m: f64,
-    /// Hand sway of yaw, pitch and roll, standard deviation, degrees.
-    pub hand_angle_sd_deg: f64,
-    /// Frequency band of the hand sway, Hz.
-    pub hand_band_hz: [f64; 2],
-}
-
-impl Default for HoldConfig {
-    /// Reading the screen while walking: phone at 1.3 m, 0.3 m ahead, pitched 20-40°.
-    fn default() -> Self {
-        Self {
-            height_m: 1.3,
-            forward_m: 0.3,
-            lateral_m: 0.0,
-            vertical_gain: 0.85,
-            pitch_min_deg: 20.0,
-            pitch_max_deg: 40.0,
-            pitch_wander_m: 30.0,
-            pitch_bob_deg: 1.0,
-            roll_sway_deg: 1.5,
-            yaw_sway_deg: 2.0,
-            yaw_offset_sd_deg: 3.0,
-            hand_position_sd_m: 0.01,
-            hand_angle_sd_deg: 1.0,
-            hand_band_hz: [0.2, 1.5],
-        }
-    }
-}
-
-impl HoldConfig {
-    /// Checks ranges.
-    pub fn validate(&self) -> Result<()> {
-        let non_negative = [
-            ("hold.height_m", self.height_m),
-            ("hold.vertical_gain", self.vertical_gain),
-            ("hold.pitch_bob_deg", self.pitch_bob_deg),
-            ("hold.roll_sway_deg", self.roll_sway_deg),
-            ("hold.yaw_sway_deg", self.yaw_sway_deg),
-            ("hold.yaw_offset_sd_deg", self.yaw_offset_sd_deg),
-            ("hold.hand_position_sd_m", self.hand_position_sd_m),
-            ("hold.hand_angle_sd_deg", self.hand_angle_sd_deg),
-            ("hold.hand_band_hz[0]", self.hand_band_hz[0]),
-        ];
-        for (name, v) in non_negative {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::Config(format!("{name} must be >= 0, got {v}")));
-            }
-        }
-        for (name, v) in [
-            ("hold.forward_m", self.forward_m),
-            ("hold.lateral_m", self.lateral_m),
-        ] {
-            if !v.is_finite() {
-                return Err(Error::Config(format!("{name} must be finite, got {v}")));
-            }
-        }
-        if !(-90.0 < self.pitch_min_deg
-            && self.pitch_min_deg <= self.pitch_max_deg
-            && self.pitch_max_deg <= 90.0)
-        {
-            return Err(Error::Config(format!(
-                "hold: need -90 < pitch_min_deg <= pitch_max_deg <= 90, got {} {}",
-                self.pitch_min_deg, self.pitch_max_deg
-            )));
-        }
-        if !(self.pitch_wander_m.is_finite() && self.pitch_wander_m > 0.0) {
-            return Err(Error::Config("hold.pitch_wander_m must be > 0".into()));
-        }
-        if !(self.hand_band_hz[1].is_finite() && self.hand_band_hz[1] >= self.hand_band_hz[0]) {
-            return Err(Error::Config(
-                "hold.hand_band_hz must be [low, high] with low <= high".into(),
-            ));
-        }
-        Ok(())
-    }
-}
 
 /// Band-limited noise: a sum of sinusoids with random frequencies and phases.
 #[derive(Debug, Clone)]
@@ -177,6 +74,8 @@ pub(crate) struct Holding {
     pitch_wander: SmoothNoise,
     /// Hand sway: forward, left, up (metres), yaw, pitch, roll (radians).
     hand: [SmoothNoise; 6],
+    /// Physiological tremor, same axes (never gated).
+    tremor: [SmoothNoise; 6],
     bob_phase: f64,
     yaw_phase: f64,
 }
@@ -191,6 +90,13 @@ impl Holding {
         let pos = config.hand_position_sd_m;
         let ang = config.hand_angle_sd_deg.to_radians();
         let hand = [pos, pos, pos, ang, ang, ang].map(|sd| SmoothNoise::new(sd, lo, hi, rng));
+        let [tlo, thi] = config.tremor_band_hz;
+        let (tpos, tang) = (
+            config.tremor_position_sd_m,
+            config.tremor_angle_sd_deg.to_radians(),
+        );
+        let tremor =
+            [tpos, tpos, tpos, tang, tang, tang].map(|sd| SmoothNoise::new(sd, tlo, thi, rng));
         let bob_phase = std::f64::consts::TAU * rng.random::<f64>();
         let yaw_phase = std::f64::consts::TAU * rng.random::<f64>();
         Self {
@@ -198,6 +104,7 @@ impl Holding {
             yaw_offset,
             pitch_wander,
             hand,
+            tremor,
             bob_phase,
             yaw_phase,
         }
@@ -212,14 +119,16 @@ impl Holding {
         let c = &self.config;
         let e = gait.envelope;
         let pi = std::f64::consts::PI;
-        let hand = |i: usize| e * self.hand[i].at(t);
+        // Hand sway (full while walking, reduced while standing) plus tremor (always).
+        let sway_gain = e + (1.0 - e) * c.standing_sway_fraction;
+        let hand = |i: usize| sway_gain * self.hand[i].at(t) + self.tremor[i].at(t);
         let heading = point.heading;
         let forward = Vector2::new(heading.cos(), heading.sin());
         let left = Vector2::new(-heading.sin(), heading.cos());
         let xy = point.xy
-            + forward * (c.forward_m + hand(0))
+            + forward * (c.forward_m + hand(0) + gait.impact_forward)
             + left * (c.lateral_m + gait.lateral + hand(1));
-        let z = c.height_m + c.vertical_gain * gait.vertical + hand(2);
+        let z = c.height_m + c.vertical_gain * gait.vertical + gait.impact_vertical + hand(2);
 
         let stride = pi * gait.phase;
         let yaw = heading
@@ -253,6 +162,8 @@ mod tests {
             lateral: 0.0,
             phase: -0.5,
             envelope: 0.0,
+            impact_vertical: 0.0,
+            impact_forward: 0.0,
         }
     }
 
@@ -260,6 +171,9 @@ mod tests {
     fn standing_phone_points_along_the_path_pitched_within_bounds() {
         let config = HoldConfig {
             yaw_offset_sd_deg: 0.0,
+            standing_sway_fraction: 0.0,
+            tremor_position_sd_m: 0.0,
+            tremor_angle_sd_deg: 0.0,
             ..HoldConfig::default()
         };
         let holding = Holding::new(&config, &mut ChaCha8Rng::seed_from_u64(3));

@@ -33,8 +33,8 @@ use nalgebra::{Isometry3, Vector3};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
-use serde::{Deserialize, Serialize};
 
+pub use super::config::ImuErrorConfig;
 use reloc_pdr_core::imu::ImuSample;
 use reloc_pdr_core::{Error, Result};
 
@@ -48,98 +48,6 @@ const MAX_JITTER_FRACTION: f64 = 0.4;
 const MICRO_G: f64 = STANDARD_GRAVITY * 1e-6;
 /// Milli-g to m/s².
 const MILLI_G: f64 = STANDARD_GRAVITY * 1e-3;
-
-/// Error model of the phone's accelerometer and gyroscope (values and sources in the module
-/// docs). All zeros is an ideal IMU ([`ImuErrorConfig::noise_free`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ImuErrorConfig {
-    /// Accelerometer white-noise density, µg/√Hz.
-    pub acc_noise_ug_per_sqrt_hz: f64,
-    /// Gyroscope white-noise density, °/s/√Hz.
-    pub gyro_noise_dps_per_sqrt_hz: f64,
-    /// Accelerometer constant (turn-on) bias, standard deviation per axis, mg.
-    pub acc_bias_mg: f64,
-    /// Gyroscope constant (turn-on) bias, standard deviation per axis, °/s.
-    pub gyro_bias_dps: f64,
-    /// Accelerometer bias random walk, mg/√s.
-    pub acc_bias_walk_mg_per_sqrt_s: f64,
-    /// Gyroscope bias random walk, °/s/√s.
-    pub gyro_bias_walk_dps_per_sqrt_s: f64,
-    /// Accelerometer scale-factor error, standard deviation per axis (fraction).
-    pub acc_scale_sd: f64,
-    /// Gyroscope scale-factor error, standard deviation per axis (fraction).
-    pub gyro_scale_sd: f64,
-    /// Sample-time jitter, standard deviation, milliseconds.
-    pub timestamp_jitter_ms: f64,
-}
-
-impl Default for ImuErrorConfig {
-    /// A phone-grade MEMS IMU (Bosch BMI160 noise densities, calibrated-stream residual biases).
-    fn default() -> Self {
-        Self {
-            acc_noise_ug_per_sqrt_hz: 180.0,
-            gyro_noise_dps_per_sqrt_hz: 0.007,
-            acc_bias_mg: 3.0,
-            gyro_bias_dps: 0.05,
-            acc_bias_walk_mg_per_sqrt_s: 0.03,
-            gyro_bias_walk_dps_per_sqrt_s: 0.0005,
-            acc_scale_sd: 0.005,
-            gyro_scale_sd: 0.005,
-            timestamp_jitter_ms: 1.0,
-        }
-    }
-}
-
-impl ImuErrorConfig {
-    /// An ideal IMU: no noise, bias, scale error or jitter.
-    pub fn noise_free() -> Self {
-        Self {
-            acc_noise_ug_per_sqrt_hz: 0.0,
-            gyro_noise_dps_per_sqrt_hz: 0.0,
-            acc_bias_mg: 0.0,
-            gyro_bias_dps: 0.0,
-            acc_bias_walk_mg_per_sqrt_s: 0.0,
-            gyro_bias_walk_dps_per_sqrt_s: 0.0,
-            acc_scale_sd: 0.0,
-            gyro_scale_sd: 0.0,
-            timestamp_jitter_ms: 0.0,
-        }
-    }
-
-    /// Checks every value is finite and non-negative.
-    pub fn validate(&self) -> Result<()> {
-        let fields = [
-            (
-                "imu.acc_noise_ug_per_sqrt_hz",
-                self.acc_noise_ug_per_sqrt_hz,
-            ),
-            (
-                "imu.gyro_noise_dps_per_sqrt_hz",
-                self.gyro_noise_dps_per_sqrt_hz,
-            ),
-            ("imu.acc_bias_mg", self.acc_bias_mg),
-            ("imu.gyro_bias_dps", self.gyro_bias_dps),
-            (
-                "imu.acc_bias_walk_mg_per_sqrt_s",
-                self.acc_bias_walk_mg_per_sqrt_s,
-            ),
-            (
-                "imu.gyro_bias_walk_dps_per_sqrt_s",
-                self.gyro_bias_walk_dps_per_sqrt_s,
-            ),
-            ("imu.acc_scale_sd", self.acc_scale_sd),
-            ("imu.gyro_scale_sd", self.gyro_scale_sd),
-            ("imu.timestamp_jitter_ms", self.timestamp_jitter_ms),
-        ];
-        for (name, v) in fields {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::Config(format!("{name} must be >= 0, got {v}")));
-            }
-        }
-        Ok(())
-    }
-}
 
 /// Ideal accelerometer (specific force, m/s²) and gyroscope (rad/s) readings in phone axes at
 /// time `t` of the trajectory `world_from_phone`.

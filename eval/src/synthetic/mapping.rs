@@ -255,6 +255,10 @@ mod tests {
             pose_noise_m: 0.0,
             pose_noise_deg: 0.0,
             points_per_image: 10,
+            pose_drift_m: 0.0,
+            pose_drift_deg: 0.0,
+            focal_error: [0.0, 0.0],
+            principal_point_error_px: 0.0,
         }
     }
 

@@ -5,6 +5,7 @@
 //! Frames: the world frame is right-handed, z up, metres. Poses are named `world_from_phone`,
 //! `world_from_cam`; the camera frame is OpenCV/COLMAP's (x right, y down, z forward).
 
+pub mod config;
 mod curves;
 pub mod gait;
 pub mod holding;
@@ -20,6 +21,7 @@ pub mod output;
 pub mod render;
 pub mod scenario;
 pub mod scene;
+pub mod seeds;
 pub mod tags;
 pub mod texture;
 pub mod world;

@@ -304,18 +304,20 @@ pub fn develop(img: &LinearImage, settings: &RenderSettings, noise_seed: u64) ->
     out
 }
 
-/// Renders the final image of a camera at `time` whose pose over the exposure is given by
-/// `pose_at(t)` (world_from_cam).
+/// Renders the final image of a camera at `time` (the exposure midpoint) whose pose over the
+/// exposure is given by `pose_at(t)` (world_from_cam), exposed for `exposure_s` seconds (the
+/// window of the motion blur; the lighting's `exposure_time_s` is the nominal value).
 pub fn render_image(
     scene: &Scene,
     settings: &RenderSettings,
     pose_at: &dyn Fn(f64) -> Isometry3<f64>,
     time: f64,
+    exposure_s: f64,
     noise_seed: u64,
 ) -> RgbImage {
     let world_from_cam = pose_at(time);
     let sharp = render_linear(scene, settings, &world_from_cam, time);
-    let half = settings.lighting.exposure_time_s / 2.0;
+    let half = exposure_s / 2.0;
     let img = if half > 0.0 {
         motion_blur(
             &sharp,

@@ -9,7 +9,8 @@
 //! Still for `initial_still_s` (plus the first waypoint's `stop_s`; at least 2 s, for attitude
 //! initialisation), then walking bouts separated by the stops of waypoints with `stop_s > 0`
 //! (a stop at a corner happens at the middle of its turn), then still for `final_still_s` plus the
-//! last waypoint's `stop_s`. The phone is exactly still while the walker stands.
+//! last waypoint's `stop_s`. While the walker stands, the phone keeps a reduced hand sway and
+//! tremor (see [`super::holding`]).
 //!
 //! # Phone frame
 //! The Android device frame: x right, y up along the screen, z out of the screen;
@@ -20,88 +21,17 @@
 use nalgebra::Isometry3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 
 use reloc_pdr_core::imu::ImuSample;
 use reloc_pdr_core::{Error, Result};
 
-use super::gait::{BoutRequest, CadenceProcess, Gait, GaitConfig};
+use super::gait::{BoutRequest, CadenceProcess, Gait};
 use super::holding::Holding;
-use super::imu_model::{synthesize_imu, ImuErrorConfig};
+use super::imu_model::synthesize_imu;
+use super::seeds::{stream_seed, Stream};
 use super::walk_path::WalkPath;
 
-pub use super::holding::HoldConfig;
-pub use super::world::{Route, Waypoint};
-
-/// Shortest initial still period (attitude initialisation needs it), seconds.
-pub const MIN_INITIAL_STILL_S: f64 = 2.0;
-/// Offset between the walk's and the IMU errors' random streams (seeded independently, so that
-/// switching the IMU errors off leaves the walk unchanged).
-const IMU_SEED_OFFSET: u64 = 0x9E37_79B9_7F4A_7C15;
-
-/// Everything that shapes a synthetic walk.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct WalkConfig {
-    /// Output rate of poses and IMU samples, Hz.
-    pub rate_hz: f64,
-    /// Still period at the start (attitude initialisation), seconds, >= 2.
-    pub initial_still_s: f64,
-    /// Still period at the end, seconds.
-    pub final_still_s: f64,
-    /// Mean radius of the rounded corners, metres.
-    pub turn_radius_m: f64,
-    /// Gait model.
-    pub gait: GaitConfig,
-    /// How the phone is held.
-    pub hold: HoldConfig,
-    /// IMU errors.
-    pub imu: ImuErrorConfig,
-}
-
-impl Default for WalkConfig {
-    /// 100 Hz, 3 s still at the start and 2 s at the end, 1.5 m turns, default gait, holding and
-    /// phone-grade IMU.
-    fn default() -> Self {
-        Self {
-            rate_hz: 100.0,
-            initial_still_s: 3.0,
-            final_still_s: 2.0,
-            turn_radius_m: 1.5,
-            gait: GaitConfig::default(),
-            hold: HoldConfig::default(),
-            imu: ImuErrorConfig::default(),
-        }
-    }
-}
-
-impl WalkConfig {
-    /// Checks every section.
-    pub fn validate(&self) -> Result<()> {
-        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0) {
-            return Err(Error::Config(format!(
-                "rate_hz must be > 0, got {}",
-                self.rate_hz
-            )));
-        }
-        if !(self.initial_still_s.is_finite() && self.initial_still_s >= MIN_INITIAL_STILL_S) {
-            return Err(Error::Config(format!(
-                "initial_still_s must be >= {MIN_INITIAL_STILL_S} s (attitude initialisation), \
-                 got {}",
-                self.initial_still_s
-            )));
-        }
-        if !(self.final_still_s.is_finite() && self.final_still_s >= 0.0) {
-            return Err(Error::Config("final_still_s must be >= 0".into()));
-        }
-        if !(self.turn_radius_m.is_finite() && self.turn_radius_m > 0.0) {
-            return Err(Error::Config("turn_radius_m must be > 0".into()));
-        }
-        self.gait.validate()?;
-        self.hold.validate()?;
-        self.imu.validate()
-    }
-}
+pub use super::config::{HoldConfig, Route, WalkConfig, Waypoint, MIN_INITIAL_STILL_S};
 
 /// The phone's ground-truth pose at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -165,11 +95,13 @@ impl Walk {
     }
 }
 
-/// Simulates a walk of `route` (deterministic for a given `seed`).
+/// Simulates a walk of `route` (deterministic for a given `seed`): the walk from the
+/// [`Stream::Walk`] stream of `seed`, the IMU errors from its [`Stream::Imu`] stream (so that
+/// switching the IMU errors off leaves the walk unchanged). `simulate` uses the same streams.
 pub fn simulate_walk(config: &WalkConfig, route: &Route, seed: u64) -> Result<Walk> {
     config.validate()?;
     route.validate().map_err(Error::Config)?;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, Stream::Walk));
     let path = WalkPath::new(route, config.turn_radius_m)?;
     let holding = Holding::new(&config.hold, &mut rng);
     let mut gait = Gait::new(&config.gait);
@@ -230,7 +162,7 @@ pub fn simulate_walk(config: &WalkConfig, route: &Route, seed: u64) -> Result<Wa
             }
         })
         .collect();
-    let mut imu_rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(IMU_SEED_OFFSET));
+    let mut imu_rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, Stream::Imu));
     let imu = synthesize_imu(&traj, 0.0, n, config.rate_hz, &config.imu, &mut imu_rng)?;
     let waypoint_passes = passes
         .into_iter()

@@ -14,8 +14,8 @@ use nalgebra::Vector2;
 
 use reloc_pdr_core::{Error, Result};
 
+use super::config::Route;
 use super::curves::smootherstep;
-use super::world::Route;
 
 /// Sharpest accepted turn, radians (170°).
 const MAX_TURN_RAD: f64 = 170.0 * std::f64::consts::PI / 180.0;

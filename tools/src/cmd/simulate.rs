@@ -23,9 +23,12 @@ pub struct Args {
     /// Random seed (the output is a deterministic function of world, seed and size).
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Output folder.
+    /// Output folder: new or empty (a non-empty folder is refused unless --force).
     #[arg(long, required_unless_present = "print_world")]
     out: Option<PathBuf>,
+    /// Clear an earlier scenario in --out first (refused if --out holds anything else).
+    #[arg(long)]
+    force: bool,
     /// Image size WIDTHxHEIGHT (default: the world's camera, e.g. 640x480; the paper: 600x800).
     #[arg(long, value_parser = parse_size)]
     size: Option<(u32, u32)>,
@@ -103,6 +106,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         seed: args.seed,
         size: args.size,
         out: out.clone(),
+        force: args.force,
     };
     let started = Instant::now();
     let bars = Bars {
@@ -121,10 +125,11 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         }
     }
     println!(
-        "{}: {} mapping images, {} query images, {} steps, {} tags, {} 3-D points; walk {:.1} m in {:.1} s; {:.1} s",
+        "{}: {} mapping images, {} query frames at {} Hz, {} steps, {} tags, {} 3-D points; walk {:.1} m in {:.1} s; {:.1} s",
         summary.name,
         summary.mapping_images,
         summary.query_images,
+        summary.camera_stream.rate_hz,
         summary.steps,
         summary.tags,
         summary.points3d,
