@@ -13,7 +13,7 @@ use nalgebra::SVector;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use reloc_pdr_core::fusion::factors::{
-    HeadingStep, HeadingUnary, PositionFix, Translation, YawFix,
+    HeadingStep, HeadingUnary, PositionFix, ScalePrior, Translation, YawFix,
 };
 use reloc_pdr_core::fusion::methods::HeadingSmoother;
 use reloc_pdr_core::fusion::replay::Point2Smoother;
@@ -136,7 +136,16 @@ impl Model for Point2Smoother {
 impl Model for HeadingSmoother {
     fn start() -> Self {
         let mut s = HeadingSmoother::new(FusionConfig::default().smoother).unwrap();
-        s.push_first(SVector::<f64, 3>::zeros()).unwrap();
+        s.push_first(SVector::<f64, 4>::new(0.0, 0.0, 0.0, 1.0))
+            .unwrap();
+        s.add_unary(
+            0,
+            HeadingUnary::Scale(ScalePrior {
+                scale: 1.0,
+                sigma: 0.1,
+            }),
+        )
+        .unwrap();
         s.add_unary(
             0,
             HeadingUnary::Position(fix_factor([0.0, 0.0], Kernel::NONE)),
@@ -163,6 +172,7 @@ impl Model for HeadingSmoother {
                 sigma_along: 0.1,
                 sigma_cross: 0.1,
                 sigma_offset: 0.005,
+                sigma_scale: 0.002,
             })
             .unwrap();
         if let Some((z, yaw)) = x.fix {

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use nalgebra::SVector;
 use reloc_pdr_core::fusion::batch::BatchConfig;
-use reloc_pdr_core::fusion::factors::{HeadingStep, HeadingUnary, PositionFix, YawFix};
+use reloc_pdr_core::fusion::factors::{HeadingStep, HeadingUnary, PositionFix, ScalePrior, YawFix};
 use reloc_pdr_core::fusion::methods::HeadingSmoother;
 use reloc_pdr_core::fusion::replay::replay_into;
 use reloc_pdr_core::fusion::robust::Kernel;
@@ -85,7 +85,7 @@ fn heading_smoother(outliers: f64, seed: u64) -> HeadingSmoother {
     let yaw0 = first.camera_yaw.unwrap();
     let theta = yaw0 - stream.steps[0].heading;
     let mut s = HeadingSmoother::new(cfg.smoother).unwrap();
-    s.push_first(SVector::<f64, 3>::new(first.x, first.y, 0.0))
+    s.push_first(SVector::<f64, 4>::new(first.x, first.y, 0.0, 1.0))
         .unwrap();
     let sigma = cfg.fix_sigma(first.inliers);
     s.add_unary(
@@ -107,6 +107,14 @@ fn heading_smoother(outliers: f64, seed: u64) -> HeadingSmoother {
         }),
     )
     .unwrap();
+    s.add_unary(
+        0,
+        HeadingUnary::Scale(ScalePrior {
+            scale: 1.0,
+            sigma: cfg.scale_prior_sigma,
+        }),
+    )
+    .unwrap();
     s.update().unwrap();
     let fix_every = SyntheticConfig::default().fix_every;
     for (j, step) in stream.steps.iter().enumerate().skip(1) {
@@ -117,6 +125,7 @@ fn heading_smoother(outliers: f64, seed: u64) -> HeadingSmoother {
             sigma_along: cfg.heading_sigma_along_m,
             sigma_cross: cfg.heading_sigma_cross_m,
             sigma_offset: cfg.offset_sigma_rad,
+            sigma_scale: cfg.scale_sigma_per_step,
         })
         .unwrap();
         if j % fix_every == 0 {

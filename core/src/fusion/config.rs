@@ -16,7 +16,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::robust::{Kernel, KernelKind, TUKEY_DEFAULT_C};
-use super::smoother::{NewFactorWeight, SmootherConfig};
+use super::smoother::SmootherConfig;
 use crate::{Error, Result};
 
 /// The graph model of `ours`.
@@ -77,6 +77,42 @@ pub struct FusionConfig {
     pub use_fix_yaw: bool,
     /// DW-PDR/vision: inlier count at which the fix weight is 0.5.
     pub dw_half_weight_inliers: f64,
+    /// Heading model: prior sigma of the step-length scale at the frame start (the calibrated
+    /// K is trusted to this fraction).
+    pub scale_prior_sigma: f64,
+    /// Heading model: random-walk sigma of the step-length scale per step.
+    pub scale_sigma_per_step: f64,
+    /// Frame start: the map frame is settled once this many fixes agree on it (before that it
+    /// is re-fitted, and the graph rebuilt, at every new fix).
+    pub frame_fixes: usize,
+    /// Frame start: settle with the best fit after this many fixes even without agreement.
+    pub frame_max_fixes: usize,
+    /// Frame start: a fix's yaw supports a rotation within this angle, radians.
+    pub frame_yaw_tolerance_rad: f64,
+    /// Frame start: two fixes give a rotation candidate when PDR moved at least this far
+    /// between them, metres.
+    pub frame_min_pair_m: f64,
+    /// Frame start: position tolerance of a fix grows by this fraction of its PDR distance from
+    /// the centroid of the start fixes (heading and step-length errors).
+    pub frame_drift_fraction: f64,
+    /// Frame start: sigma of the weak position prior that anchors the graph where the fitted
+    /// frame puts the first agreeing fix, metres (the fixes themselves do the rest).
+    pub anchor_sigma_m: f64,
+    /// Heading model: sigma of the offset prior at the anchor, radians.
+    pub offset_prior_sigma_rad: f64,
+    /// Innovation gate: a new fix is admitted when its innovation, whitened by the estimate's
+    /// marginal covariance plus the fix's own, is at most this many sigmas.
+    pub gate_sigmas: f64,
+    /// Re-acquisition: this many consecutive gate-rejected fixes that agree with each other and
+    /// with the PDR motion between them are admitted together ...
+    pub consensus_fixes: usize,
+    /// ... when their common offset from the estimate is within this many sigmas of the
+    /// estimate's marginal plus the fixes' own (a consistent wrong place farther than this
+    /// from a confident estimate stays out).
+    pub consensus_gate_sigmas: f64,
+    /// Re-acquisition: agreement tolerance grows by this fraction of the PDR distance between
+    /// two candidate fixes.
+    pub consensus_drift_fraction: f64,
     /// Incremental solver settings.
     pub smoother: SmootherConfig,
 }
@@ -105,11 +141,20 @@ impl Default for FusionConfig {
             yaw_sigma_rad: 0.1,
             use_fix_yaw: true,
             dw_half_weight_inliers: 100.0,
-            smoother: SmootherConfig {
-                new_factor_weight: NewFactorWeight::LeastSquares,
-                max_iterations: 8,
-                ..SmootherConfig::default()
-            },
+            scale_prior_sigma: 0.1,
+            scale_sigma_per_step: 0.002,
+            frame_fixes: 3,
+            frame_max_fixes: 6,
+            frame_yaw_tolerance_rad: 0.35,
+            frame_min_pair_m: 4.0,
+            frame_drift_fraction: 0.1,
+            anchor_sigma_m: 10.0,
+            offset_prior_sigma_rad: 0.3,
+            gate_sigmas: 3.5,
+            consensus_fixes: 3,
+            consensus_gate_sigmas: 7.0,
+            consensus_drift_fraction: 0.05,
+            smoother: SmootherConfig::default(),
         }
     }
 }
@@ -131,6 +176,16 @@ impl FusionConfig {
             ("offset_sigma_rad", self.offset_sigma_rad),
             ("yaw_sigma_rad", self.yaw_sigma_rad),
             ("dw_half_weight_inliers", self.dw_half_weight_inliers),
+            ("scale_prior_sigma", self.scale_prior_sigma),
+            ("scale_sigma_per_step", self.scale_sigma_per_step),
+            ("frame_yaw_tolerance_rad", self.frame_yaw_tolerance_rad),
+            ("frame_min_pair_m", self.frame_min_pair_m),
+            ("frame_drift_fraction", self.frame_drift_fraction),
+            ("anchor_sigma_m", self.anchor_sigma_m),
+            ("offset_prior_sigma_rad", self.offset_prior_sigma_rad),
+            ("gate_sigmas", self.gate_sigmas),
+            ("consensus_gate_sigmas", self.consensus_gate_sigmas),
+            ("consensus_drift_fraction", self.consensus_drift_fraction),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -138,6 +193,22 @@ impl FusionConfig {
                     "fusion.{name} must be positive and finite, got {v}"
                 )));
             }
+        }
+        for (name, v, min) in [
+            ("frame_fixes", self.frame_fixes, 1),
+            ("frame_max_fixes", self.frame_max_fixes, 1),
+            ("consensus_fixes", self.consensus_fixes, 2),
+        ] {
+            if v < min {
+                return Err(Error::Config(format!(
+                    "fusion.{name} must be >= {min}, got {v}"
+                )));
+            }
+        }
+        if self.frame_max_fixes < self.frame_fixes {
+            return Err(Error::Config(
+                "fusion.frame_max_fixes must be >= fusion.frame_fixes".into(),
+            ));
         }
         if !self.mount_offset_rad.is_finite() {
             return Err(Error::Config(

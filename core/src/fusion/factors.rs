@@ -9,20 +9,24 @@
 //! - [`PositionFix`]: eq. 9, `e = (p - z) / s` (also the prior of the first fix).
 //! - [`Translation`]: eq. 8, `e = (p_b - p_a - d) / s`, `d` the PDR increment in the map frame.
 //!
-//! Factors of the heading model (state `x = [x, y, b]`, `b` the heading offset in radians that
-//! is added to the PDR heading after the PDR-to-map rotation):
+//! Factors of the heading model (state `x = [x, y, b, k]`, `b` the heading offset in radians that
+//! is added to the PDR heading after the PDR-to-map rotation, `k` the step-length scale that
+//! multiplies the PDR step length):
 //! - [`PositionFix`] on the first two components.
 //! - [`YawFix`]: `e = wrap(h + b - yaw) / s_yaw`, `h` the step's PDR heading in the map frame.
-//! - [`HeadingStep`]: `e = [W R(-h) (p_b - p_a - S [cos(h + b_b), sin(h + b_b)]); (b_b - b_a)/s_b]`
-//!   with along-track/cross-track sigmas `W = diag(1/s_along, 1/s_cross)` in the nominal step
-//!   direction `h`, and a random walk of the offset (`s_b` per step, the gyro bias drift).
+//! - [`ScalePrior`]: `e = (k - k0) / s_k` (the scale's prior at the frame start).
+//! - [`HeadingStep`]: `e = [W R(-h) (p_b - p_a - k_b S [cos(h + b_b), sin(h + b_b)]);
+//!   (b_b - b_a)/s_b; (k_b - k_a)/s_k]` with along-track/cross-track sigmas
+//!   `W = diag(1/s_along, 1/s_cross)` in the nominal step direction `h`, a random walk of the
+//!   offset (`s_b` per step, the gyro bias drift) and a slow random walk of the scale (`s_k` per
+//!   step: stride changes with speed).
 
 use nalgebra::{SMatrix, SVector};
 
 use super::robust::Kernel;
 
 /// Rows of every linearised residual (the largest factor: a heading step).
-pub const MAX_RESIDUAL: usize = 3;
+pub const MAX_RESIDUAL: usize = 4;
 
 /// A whitened residual, padded with zeros.
 pub type Residual = SVector<f64, MAX_RESIDUAL>;
@@ -150,10 +154,11 @@ pub struct YawFix {
     pub kernel: Kernel,
 }
 
-impl UnaryFactor<3> for YawFix {
-    fn linearize(&self, x: &SVector<f64, 3>) -> UnaryLinear<3> {
+impl<const D: usize> UnaryFactor<D> for YawFix {
+    /// Uses state component 2 (the heading offset); `D` must be at least 3.
+    fn linearize(&self, x: &SVector<f64, D>) -> UnaryLinear<D> {
         let mut e = Residual::zeros();
-        let mut j = SMatrix::<f64, MAX_RESIDUAL, 3>::zeros();
+        let mut j = SMatrix::<f64, MAX_RESIDUAL, D>::zeros();
         e[0] = wrap_angle(self.heading + x[2] - self.yaw) / self.sigma;
         j[(0, 2)] = 1.0 / self.sigma;
         UnaryLinear { e, j }
@@ -167,6 +172,31 @@ impl UnaryFactor<3> for YawFix {
     }
 }
 
+/// A prior on the step-length scale of the heading model (state component 3).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScalePrior {
+    /// Prior value (1: the calibrated K is right).
+    pub scale: f64,
+    /// Standard deviation.
+    pub sigma: f64,
+}
+
+impl UnaryFactor<4> for ScalePrior {
+    fn linearize(&self, x: &SVector<f64, 4>) -> UnaryLinear<4> {
+        let mut e = Residual::zeros();
+        let mut j = SMatrix::<f64, MAX_RESIDUAL, 4>::zeros();
+        e[0] = (x[3] - self.scale) / self.sigma;
+        j[(0, 3)] = 1.0 / self.sigma;
+        UnaryLinear { e, j }
+    }
+    fn kernel(&self) -> Kernel {
+        Kernel::NONE
+    }
+    fn is_linear(&self) -> bool {
+        true
+    }
+}
+
 /// A unary factor of the heading model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum HeadingUnary {
@@ -174,19 +204,23 @@ pub enum HeadingUnary {
     Position(PositionFix),
     /// Walking-direction fix (or the offset prior).
     Yaw(YawFix),
+    /// The step-length scale prior.
+    Scale(ScalePrior),
 }
 
-impl UnaryFactor<3> for HeadingUnary {
-    fn linearize(&self, x: &SVector<f64, 3>) -> UnaryLinear<3> {
+impl UnaryFactor<4> for HeadingUnary {
+    fn linearize(&self, x: &SVector<f64, 4>) -> UnaryLinear<4> {
         match self {
-            HeadingUnary::Position(p) => UnaryFactor::<3>::linearize(p, x),
-            HeadingUnary::Yaw(y) => y.linearize(x),
+            HeadingUnary::Position(p) => UnaryFactor::<4>::linearize(p, x),
+            HeadingUnary::Yaw(y) => UnaryFactor::<4>::linearize(y, x),
+            HeadingUnary::Scale(k) => k.linearize(x),
         }
     }
     fn kernel(&self) -> Kernel {
         match self {
             HeadingUnary::Position(p) => p.kernel,
             HeadingUnary::Yaw(y) => y.kernel,
+            HeadingUnary::Scale(_) => Kernel::NONE,
         }
     }
     fn is_linear(&self) -> bool {
@@ -194,8 +228,8 @@ impl UnaryFactor<3> for HeadingUnary {
     }
 }
 
-/// One PDR step of the heading model: length along the PDR heading corrected by the offset,
-/// and the random walk of the offset.
+/// One PDR step of the heading model: length (times the scale) along the PDR heading corrected
+/// by the offset, and the random walks of the offset and of the scale.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HeadingStep {
     /// Step length, metres.
@@ -208,33 +242,39 @@ pub struct HeadingStep {
     pub sigma_cross: f64,
     /// Standard deviation of the offset change over this step, radians.
     pub sigma_offset: f64,
+    /// Standard deviation of the scale change over this step.
+    pub sigma_scale: f64,
 }
 
-impl BetweenFactor<3> for HeadingStep {
-    fn linearize(&self, a: &SVector<f64, 3>, b: &SVector<f64, 3>) -> BetweenLinear<3> {
+impl BetweenFactor<4> for HeadingStep {
+    fn linearize(&self, a: &SVector<f64, 4>, b: &SVector<f64, 4>) -> BetweenLinear<4> {
         let phi = self.heading + b[2];
         let (s, c) = phi.sin_cos();
         let (sh, ch) = self.heading.sin_cos();
-        // r = p_b - p_a - S [cos phi, sin phi]; whitened in the nominal along/cross frame.
-        let rx = b[0] - a[0] - self.length * c;
-        let ry = b[1] - a[1] - self.length * s;
-        // dr/db_offset = -S [-sin phi, cos phi]
-        let dx_db = self.length * s;
-        let dy_db = -self.length * c;
+        let len = self.length * b[3];
+        // r = p_b - p_a - k S [cos phi, sin phi]; whitened in the nominal along/cross frame.
+        let rx = b[0] - a[0] - len * c;
+        let ry = b[1] - a[1] - len * s;
+        // dr/db_offset = -k S [-sin phi, cos phi]; dr/db_scale = -S [cos phi, sin phi].
+        let (dx_db, dy_db) = (len * s, -len * c);
+        let (dx_dk, dy_dk) = (-self.length * c, -self.length * s);
         let rot = |x: f64, y: f64| (ch * x + sh * y, -sh * x + ch * y);
         let (ra, rc) = rot(rx, ry);
         let (da, dc) = rot(dx_db, dy_db);
-        let (ia, ic, io) = (
+        let (ka, kc) = rot(dx_dk, dy_dk);
+        let (ia, ic, io, is) = (
             1.0 / self.sigma_along,
             1.0 / self.sigma_cross,
             1.0 / self.sigma_offset,
+            1.0 / self.sigma_scale,
         );
         let mut e = Residual::zeros();
         e[0] = ra * ia;
         e[1] = rc * ic;
         e[2] = (b[2] - a[2]) * io;
-        let mut ja = SMatrix::<f64, MAX_RESIDUAL, 3>::zeros();
-        let mut jb = SMatrix::<f64, MAX_RESIDUAL, 3>::zeros();
+        e[3] = (b[3] - a[3]) * is;
+        let mut ja = SMatrix::<f64, MAX_RESIDUAL, 4>::zeros();
+        let mut jb = SMatrix::<f64, MAX_RESIDUAL, 4>::zeros();
         // d(rotated r)/d p_b = R(-h); d/d p_a = -R(-h).
         jb[(0, 0)] = ch * ia;
         jb[(0, 1)] = sh * ia;
@@ -242,21 +282,27 @@ impl BetweenFactor<3> for HeadingStep {
         jb[(1, 1)] = ch * ic;
         jb[(0, 2)] = da * ia;
         jb[(1, 2)] = dc * ic;
+        jb[(0, 3)] = ka * ia;
+        jb[(1, 3)] = kc * ic;
         jb[(2, 2)] = io;
+        jb[(3, 3)] = is;
         for r in 0..2 {
             for col in 0..2 {
                 ja[(r, col)] = -jb[(r, col)];
             }
         }
         ja[(2, 2)] = -io;
+        ja[(3, 3)] = -is;
         BetweenLinear { e, ja, jb }
     }
-    fn predict(&self, a: &SVector<f64, 3>) -> SVector<f64, 3> {
+    fn predict(&self, a: &SVector<f64, 4>) -> SVector<f64, 4> {
         let phi = self.heading + a[2];
-        SVector::<f64, 3>::new(
-            a[0] + self.length * phi.cos(),
-            a[1] + self.length * phi.sin(),
+        let len = self.length * a[3];
+        SVector::<f64, 4>::new(
+            a[0] + len * phi.cos(),
+            a[1] + len * phi.sin(),
             a[2],
+            a[3],
         )
     }
     fn is_linear(&self) -> bool {
@@ -278,19 +324,20 @@ mod tests {
             sigma_along: 0.05,
             sigma_cross: 0.1,
             sigma_offset: 0.01,
+            sigma_scale: 0.002,
         };
-        let a = SVector::<f64, 3>::new(1.0, 2.0, 0.03);
-        let b = SVector::<f64, 3>::new(1.5, 2.4, 0.05);
+        let a = SVector::<f64, 4>::new(1.0, 2.0, 0.03, 1.02);
+        let b = SVector::<f64, 4>::new(1.5, 2.4, 0.05, 1.03);
         let lin = f.linearize(&a, &b);
         let h = 1e-7;
-        for k in 0..3 {
+        for k in 0..4 {
             let mut ap = a;
             ap[k] += h;
             let mut bp = b;
             bp[k] += h;
             let da = (f.linearize(&ap, &b).e - lin.e) / h;
             let db = (f.linearize(&a, &bp).e - lin.e) / h;
-            for r in 0..3 {
+            for r in 0..4 {
                 assert!((da[r] - lin.ja[(r, k)]).abs() < 1e-4, "ja[{r},{k}]");
                 assert!((db[r] - lin.jb[(r, k)]).abs() < 1e-4, "jb[{r},{k}]");
             }

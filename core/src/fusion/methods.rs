@@ -7,11 +7,26 @@
 //! - `ours-paper`: the paper's graph (eq. 8-11) in the incremental smoother.
 //! - `ours-heading`: the heading-offset graph in the incremental smoother.
 //!
-//! Map frame: PDR runs in its own frame. The first reliable fix with a camera yaw (node `k`)
-//! defines `map_from_pdr`: the rotation `theta = (camera yaw + mount offset) - psi_k` and the
-//! translation putting node `k` on the fix. Steps before it are placed by running PDR backwards
-//! from it; live (real-time) output starts at that step. The PDR increment of step `j` in the
-//! map frame is `S_j [cos(psi_j + theta), sin(psi_j + theta)]` (eq. 8).
+//! Map frame ([`super::frame`]): PDR runs in its own frame. From the first fix on, `map_from_pdr`
+//! (rotation `theta` and offset) is fitted robustly to all fixes so far (their yaws and the PDR
+//! displacement between them) and the whole graph is rebuilt from it at each new fix, until
+//! `frame_fixes` fixes agree (or `frame_max_fixes` came): then the frame is settled and the graph
+//! refines it. The graph is anchored by weak priors (position `anchor_sigma_m`, offset
+//! `offset_prior_sigma_rad`, scale `scale_prior_sigma`) at the first agreeing fix; every fix,
+//! the first included, is a robust factor. Steps before the first fix are placed by running PDR
+//! backwards; live (real-time) output starts at the first fix. The PDR increment of step `j` in
+//! the map frame is `S_j [cos(psi_j + theta), sin(psi_j + theta)]` (eq. 8).
+//!
+//! Admission of a fix once the frame is settled (graph methods): the innovation `z - p_k`
+//! whitened by the marginal covariance of the newest state (carried by the smoother's root; it
+//! grows with the drift since the last admitted fix) plus the fix's own covariance must be at
+//! most `gate_sigmas`; an admitted fix enters at weight 1 and is then re-weighted by its kernel
+//! at the moved estimate. Rejected fixes are kept as candidates: when the last `consensus_fixes`
+//! candidates agree with each other and with the PDR motion between them, and their common
+//! offset is within `consensus_gate_sigmas` of the estimate's uncertainty, they are admitted
+//! together (re-acquisition after an outage); a consistent wrong place far from a confident
+//! estimate stays out. The marginal of the newest state is used for a fix on the previous step
+//! too (one step more of drift: slightly conservative).
 
 use std::time::Instant;
 
@@ -21,15 +36,19 @@ use serde::Serialize;
 use super::attach::AttachedStep;
 use super::config::FusionConfig;
 use super::factor_log::LogRow;
-use super::factors::{wrap_angle, HeadingStep, HeadingUnary, PositionFix, Translation, YawFix};
+use super::factors::{
+    wrap_angle, HeadingStep, HeadingUnary, PositionFix, ScalePrior, Translation, UnaryFactor,
+    YawFix,
+};
+use super::frame::{fit_frame, FrameFit, NodeFix};
 use super::observations::Fix;
 use super::replay::Point2Smoother;
 use super::robust::{Kernel, KernelKind};
-use super::smoother::ChainSmoother;
+use super::smoother::{ChainSmoother, NewFactorWeight};
 use crate::{Error, Result, Step};
 
 /// The smoother of the heading model.
-pub type HeadingSmoother = ChainSmoother<3, HeadingUnary, HeadingStep>;
+pub type HeadingSmoother = ChainSmoother<4, HeadingUnary, HeadingStep>;
 
 /// Tolerance of the final convergence pass of the graph methods (metres / radians).
 const CONVERGE_TOLERANCE: f64 = 1e-9;
@@ -74,10 +93,19 @@ pub struct MethodOutput {
     pub realtime: Vec<Step>,
     /// Per-step processing time, microseconds (graph methods).
     pub update_micros: Vec<f64>,
+    /// Per-step processing time of the steps that carried at least one fix, microseconds.
+    pub fix_update_micros: Vec<f64>,
     /// Fixes used (added as factors or blended).
     pub fixes_used: usize,
     /// Robust factors with a zero weight at the end (rejected as outliers).
     pub fixes_rejected: usize,
+    /// Fixes kept out of the graph by the innovation gate (or by the frame start), never
+    /// re-acquired.
+    pub fixes_gated: usize,
+    /// Re-acquisitions by consensus.
+    pub reacquisitions: usize,
+    /// Final step-length scale (heading model; 1 otherwise).
+    pub final_scale: f64,
 }
 
 enum Backend {
@@ -93,13 +121,20 @@ pub struct MethodRunner {
     config: FusionConfig,
     kernel: Kernel,
     steps: Vec<Step>,
-    theta: Option<f64>,
+    frame: Option<FrameFit>,
+    settled: bool,
+    start_fixes: Vec<NodeFix>,
+    candidates: Vec<NodeFix>,
     positions: Vec<[f64; 2]>,
     backend: Backend,
     realtime: Vec<Step>,
     micros: Vec<f64>,
+    fix_micros: Vec<f64>,
+    record_log: bool,
     log: Option<Vec<LogRow>>,
     fixes_used: usize,
+    fixes_gated: usize,
+    reacquisitions: usize,
     /// Fixes that arrived before the map frame existed and could not define it (no yaw).
     pub dropped_before_frame: usize,
 }
@@ -116,6 +151,15 @@ fn log_position_fix(log: &mut Option<Vec<LogRow>>, node: usize, fix: &PositionFi
     }
 }
 
+fn new_backend(method: Method, config: &FusionConfig) -> Result<Backend> {
+    Ok(match method {
+        Method::Pdr => Backend::Pdr,
+        Method::Dw => Backend::Dw,
+        Method::Paper => Backend::Paper(Box::new(ChainSmoother::new(config.smoother)?)),
+        Method::Heading => Backend::Heading(Box::new(ChainSmoother::new(config.smoother)?)),
+    })
+}
+
 impl MethodRunner {
     /// A runner; `record_log` keeps the factor log (paper model only).
     ///
@@ -123,26 +167,32 @@ impl MethodRunner {
     /// [`Error::Config`] for an invalid configuration.
     pub fn new(method: Method, config: &FusionConfig, record_log: bool) -> Result<Self> {
         config.validate()?;
-        let backend = match method {
-            Method::Pdr => Backend::Pdr,
-            Method::Dw => Backend::Dw,
-            Method::Paper => Backend::Paper(Box::new(ChainSmoother::new(config.smoother)?)),
-            Method::Heading => Backend::Heading(Box::new(ChainSmoother::new(config.smoother)?)),
-        };
+        let record_log = record_log && method == Method::Paper;
         Ok(MethodRunner {
             method,
             config: *config,
             kernel: config.robust_kernel(),
             steps: Vec::new(),
-            theta: None,
+            frame: None,
+            settled: false,
+            start_fixes: Vec::new(),
+            candidates: Vec::new(),
             positions: Vec::new(),
-            backend,
+            backend: new_backend(method, config)?,
             realtime: Vec::new(),
             micros: Vec::new(),
-            log: (record_log && method == Method::Paper).then(Vec::new),
+            fix_micros: Vec::new(),
+            record_log,
+            log: record_log.then(Vec::new),
             fixes_used: 0,
+            fixes_gated: 0,
+            reacquisitions: 0,
             dropped_before_frame: 0,
         })
+    }
+
+    fn theta(&self) -> f64 {
+        self.frame.as_ref().map_or(0.0, |f| f.theta)
     }
 
     fn map_heading(&self, j: usize, theta: f64) -> f64 {
@@ -167,62 +217,108 @@ impl MethodRunner {
         let start = Instant::now();
         self.steps.push(a.step);
         let n = self.steps.len();
-        let mut fixes: Vec<(usize, Fix)> = Vec::new();
+        let mut fixes: Vec<NodeFix> = Vec::new();
         if n >= 2 {
-            fixes.extend(a.fixes_prev.iter().map(|f| (n - 2, *f)));
+            fixes.extend(a.fixes_prev.iter().map(|f| NodeFix {
+                node: n - 2,
+                fix: *f,
+            }));
         } else {
             self.dropped_before_frame += a.fixes_prev.len();
         }
-        fixes.extend(a.fixes.iter().map(|f| (n - 1, *f)));
-        if let Some(theta) = self.theta {
-            self.extend(theta)?;
+        fixes.extend(a.fixes.iter().map(|f| NodeFix {
+            node: n - 1,
+            fix: *f,
+        }));
+        let had_fix = !fixes.is_empty();
+        if self.settled {
+            self.extend()?;
+            self.admit(&fixes)?;
+        } else if fixes.is_empty() {
+            if self.frame.is_some() {
+                self.extend()?;
+                self.update()?;
+            }
         } else {
-            let Some(pos) = fixes.iter().position(|(_, f)| f.camera_yaw.is_some()) else {
-                self.dropped_before_frame += fixes.len();
-                return Ok(());
-            };
-            let (k, anchor) = fixes.remove(pos);
-            self.dropped_before_frame += pos;
-            fixes.drain(..pos);
-            self.initialize(k, &anchor)?;
+            self.start_fixes.extend(fixes);
+            self.start_frame()?;
         }
-        for (node, fix) in fixes {
-            self.add_fix(node, &fix)?;
+        if self.frame.is_none() {
+            return Ok(());
         }
-        self.update()?;
         let last = self.state(n - 1);
         self.realtime.push(last);
         if matches!(self.backend, Backend::Paper(_) | Backend::Heading(_)) {
-            self.micros.push(start.elapsed().as_secs_f64() * 1e6);
+            let us = start.elapsed().as_secs_f64() * 1e6;
+            self.micros.push(us);
+            if had_fix {
+                self.fix_micros.push(us);
+            }
         }
         Ok(())
     }
 
-    fn initialize(&mut self, k: usize, fix: &Fix) -> Result<()> {
-        let yaw = self.fix_heading(fix).unwrap_or(0.0);
-        let theta = wrap_angle(yaw - self.steps[k].heading);
-        self.theta = Some(theta);
+    /// Re-fits the frame to the start fixes and rebuilds the graph from it.
+    fn start_frame(&mut self) -> Result<()> {
+        let Some(fit) = fit_frame(&self.config, &self.steps, &self.start_fixes) else {
+            return Ok(());
+        };
+        let agreeing = fit.position_inliers();
+        self.settled = agreeing >= self.config.frame_fixes
+            || self.start_fixes.len() >= self.config.frame_max_fixes;
+        self.frame = Some(fit);
+        self.rebuild()?;
+        if self.settled {
+            if let Some(f) = &self.frame {
+                tracing::debug!(
+                    "map frame settled: theta {:.4} rad from {} fixes ({} agree)",
+                    f.theta,
+                    self.start_fixes.len(),
+                    agreeing
+                );
+                self.fixes_gated += f.inliers.iter().filter(|b| !**b).count();
+            }
+        }
+        Ok(())
+    }
+
+    /// Builds the whole graph (or PDR/DW positions) from the current frame and start fixes.
+    fn rebuild(&mut self) -> Result<()> {
+        let Some(frame) = self.frame.clone() else {
+            return Ok(());
+        };
+        let theta = frame.theta;
         let n = self.steps.len();
+        let Some(anchor) = self
+            .start_fixes
+            .iter()
+            .zip(&frame.inliers)
+            .find(|(_, ok)| **ok)
+            .map(|(f, _)| f.node)
+        else {
+            return Ok(());
+        };
         let mut p = vec![[0.0; 2]; n];
-        p[k] = [fix.x, fix.y];
-        for j in (1..=k).rev() {
+        p[anchor] = frame.apply([self.steps[anchor].x, self.steps[anchor].y]);
+        for j in (1..=anchor).rev() {
             let d = self.increment(j, theta);
             p[j - 1] = [p[j][0] - d[0], p[j][1] - d[1]];
         }
-        for j in k + 1..n {
+        for j in anchor + 1..n {
             let d = self.increment(j, theta);
             p[j] = [p[j - 1][0] + d[0], p[j - 1][1] + d[1]];
         }
-        self.fixes_used += 1;
-        let sigma = self.config.fix_sigma(fix.inliers);
-        let prior = PositionFix {
-            z: [fix.x, fix.y],
-            sigma: [sigma, sigma],
-            kernel: Kernel::NONE,
-        };
+        self.backend = new_backend(self.method, &self.config)?;
+        self.log = self.record_log.then(Vec::new);
+        self.fixes_used = 0;
         let config = self.config;
         let increments: Vec<[f64; 2]> = (1..n).map(|j| self.increment(j, theta)).collect();
         let headings: Vec<f64> = (0..n).map(|j| self.map_heading(j, theta)).collect();
+        let prior = PositionFix {
+            z: p[anchor],
+            sigma: [config.anchor_sigma_m; 2],
+            kernel: Kernel::NONE,
+        };
         match &mut self.backend {
             Backend::Pdr | Backend::Dw => self.positions = p,
             Backend::Paper(s) => {
@@ -242,30 +338,49 @@ impl MethodRunner {
                         });
                     }
                 }
-                s.add_unary(k, prior)?;
-                log_position_fix(&mut self.log, k, &prior);
+                s.add_unary(anchor, prior)?;
+                log_position_fix(&mut self.log, anchor, &prior);
             }
             Backend::Heading(s) => {
-                s.push_first(SVector::<f64, 3>::new(p[0][0], p[0][1], 0.0))?;
+                s.push_first(SVector::<f64, 4>::new(p[0][0], p[0][1], 0.0, 1.0))?;
                 for (j, heading) in headings.iter().enumerate().skip(1) {
                     s.push(heading_step(&config, self.steps[j].step_length, *heading))?;
                 }
-                s.add_unary(k, HeadingUnary::Position(prior))?;
+                s.add_unary(anchor, HeadingUnary::Position(prior))?;
                 s.add_unary(
-                    k,
+                    anchor,
                     HeadingUnary::Yaw(YawFix {
-                        heading: headings[k],
-                        yaw,
-                        sigma: config.yaw_sigma(fix.inliers),
+                        heading: headings[anchor],
+                        yaw: headings[anchor],
+                        sigma: config.offset_prior_sigma_rad,
                         kernel: Kernel::NONE,
+                    }),
+                )?;
+                s.add_unary(
+                    anchor,
+                    HeadingUnary::Scale(ScalePrior {
+                        scale: 1.0,
+                        sigma: config.scale_prior_sigma,
                     }),
                 )?;
             }
         }
-        Ok(())
+        let start: Vec<NodeFix> = self
+            .start_fixes
+            .iter()
+            .zip(&frame.inliers)
+            .filter(|(_, ok)| **ok)
+            .map(|(f, _)| *f)
+            .collect();
+        for f in &start {
+            self.add_fix(f.node, &f.fix)?;
+        }
+        self.update()
     }
 
-    fn extend(&mut self, theta: f64) -> Result<()> {
+    /// Appends the newest step to the graph (or the PDR/DW positions).
+    fn extend(&mut self) -> Result<()> {
+        let theta = self.theta();
         let j = self.steps.len() - 1;
         let d = self.increment(j, theta);
         let heading = self.map_heading(j, theta);
@@ -300,10 +415,122 @@ impl MethodRunner {
         Ok(())
     }
 
-    fn add_fix(&mut self, node: usize, fix: &Fix) -> Result<()> {
-        let Some(theta) = self.theta else {
+    /// Estimated map position of node `k` and the marginal position covariance of the newest
+    /// state (None for PDR/DW or when unavailable).
+    fn position_and_marginal(&self, k: usize) -> Option<([f64; 2], [[f64; 2]; 2])> {
+        match &self.backend {
+            Backend::Paper(s) => {
+                let c = s.newest_covariance()?;
+                let e = s.estimate(k);
+                Some(([e[0], e[1]], [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]]))
+            }
+            Backend::Heading(s) => {
+                let c = s.newest_covariance()?;
+                let e = s.estimate(k);
+                Some(([e[0], e[1]], [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]]))
+            }
+            Backend::Pdr | Backend::Dw => None,
+        }
+    }
+
+    /// Gates the fixes of a step against the estimate, re-acquires by consensus, updates.
+    fn admit(&mut self, fixes: &[NodeFix]) -> Result<()> {
+        if fixes.is_empty() || matches!(self.backend, Backend::Pdr | Backend::Dw) {
+            for f in fixes {
+                self.add_fix(f.node, &f.fix)?;
+            }
+            return self.update();
+        }
+        self.update()?;
+        let gate2 = self.config.gate_sigmas.powi(2);
+        let mut admitted = Vec::new();
+        let mut p_newest = None;
+        for f in fixes {
+            let Some((p, cov)) = self.position_and_marginal(f.node) else {
+                admitted.push(*f);
+                continue;
+            };
+            p_newest = Some(cov);
+            let r = [f.fix.x - p[0], f.fix.y - p[1]];
+            let s2 = self.config.fix_sigma(f.fix.inliers).powi(2);
+            if mahalanobis2(r, cov, s2) <= gate2 {
+                admitted.push(*f);
+            } else {
+                tracing::debug!(
+                    "fix at t={} gated out: innovation {:.2} m",
+                    f.fix.t,
+                    r[0].hypot(r[1])
+                );
+                self.candidates.push(*f);
+            }
+        }
+        if !admitted.is_empty() {
+            self.fixes_gated += self.candidates.len();
+            self.candidates.clear();
+        } else if let Some(cov) = p_newest {
+            if let Some(group) = self.consensus(cov) {
+                self.reacquisitions += 1;
+                self.fixes_gated += self.candidates.len() - group.len();
+                self.candidates.clear();
+                tracing::debug!("re-acquired by consensus of {} fixes", group.len());
+                admitted = group;
+            }
+        }
+        if admitted.is_empty() {
             return Ok(());
-        };
+        }
+        for f in &admitted {
+            self.add_fix(f.node, &f.fix)?;
+        }
+        self.update()
+    }
+
+    /// The last `consensus_fixes` candidates when they agree with each other under the PDR
+    /// motion and their common offset is plausible for the estimate's uncertainty `cov`.
+    fn consensus(&self, cov: [[f64; 2]; 2]) -> Option<Vec<NodeFix>> {
+        let m = self.config.consensus_fixes;
+        if self.candidates.len() < m {
+            return None;
+        }
+        let group = &self.candidates[self.candidates.len() - m..];
+        let mut offsets = Vec::with_capacity(m);
+        let mut points = Vec::with_capacity(m);
+        for f in group {
+            let (p, _) = self.position_and_marginal(f.node)?;
+            offsets.push([f.fix.x - p[0], f.fix.y - p[1]]);
+            points.push(p);
+        }
+        for a in 0..m {
+            for b in a + 1..m {
+                let (fa, fb) = (&group[a].fix, &group[b].fix);
+                let d = (points[b][0] - points[a][0]).hypot(points[b][1] - points[a][1]);
+                let tol = self.config.gate_sigmas
+                    * (self.config.fix_sigma(fa.inliers).powi(2)
+                        + self.config.fix_sigma(fb.inliers).powi(2))
+                    .sqrt()
+                    + self.config.consensus_drift_fraction * d;
+                let gap = (offsets[b][0] - offsets[a][0]).hypot(offsets[b][1] - offsets[a][1]);
+                if gap > tol {
+                    return None;
+                }
+            }
+        }
+        let mean = [
+            offsets.iter().map(|o| o[0]).sum::<f64>() / m as f64,
+            offsets.iter().map(|o| o[1]).sum::<f64>() / m as f64,
+        ];
+        let s2 = group
+            .iter()
+            .map(|f| self.config.fix_sigma(f.fix.inliers).powi(2))
+            .sum::<f64>()
+            / (m * m) as f64;
+        (mahalanobis2(mean, cov, s2) <= self.config.consensus_gate_sigmas.powi(2))
+            .then(|| group.to_vec())
+    }
+
+    /// Adds one fix as factors (or blends it, DW).
+    fn add_fix(&mut self, node: usize, fix: &Fix) -> Result<()> {
+        let theta = self.theta();
         let sigma = self.config.fix_sigma(fix.inliers);
         let position = PositionFix {
             z: [fix.x, fix.y],
@@ -322,17 +549,18 @@ impl MethodRunner {
                 self.positions[j] = [prev[0] + d[0], prev[1] + d[1]];
             }
         }
+        let start = NewFactorWeight::LeastSquares;
         match &mut self.backend {
             Backend::Pdr => return Ok(()),
             Backend::Dw => {}
             Backend::Paper(s) => {
-                s.add_unary(node, position)?;
+                s.add_unary_with(node, position, start)?;
                 log_position_fix(&mut self.log, node, &position);
             }
             Backend::Heading(s) => {
-                s.add_unary(node, HeadingUnary::Position(position))?;
+                s.add_unary_with(node, HeadingUnary::Position(position), start)?;
                 if let (true, Some(yaw)) = (self.config.use_fix_yaw, yaw) {
-                    s.add_unary(
+                    s.add_unary_with(
                         node,
                         HeadingUnary::Yaw(YawFix {
                             heading,
@@ -340,6 +568,7 @@ impl MethodRunner {
                             sigma: self.config.yaw_sigma(fix.inliers),
                             kernel: self.kernel,
                         }),
+                        start,
                     )?;
                 }
             }
@@ -366,7 +595,7 @@ impl MethodRunner {
 
     /// The map-frame state of node `j` as a trajectory row.
     fn state(&self, j: usize) -> Step {
-        let theta = self.theta.unwrap_or(0.0);
+        let theta = self.theta();
         let s = self.steps[j];
         let (x, y, offset) = match &self.backend {
             Backend::Pdr | Backend::Dw => (self.positions[j][0], self.positions[j][1], 0.0),
@@ -379,10 +608,15 @@ impl MethodRunner {
                 (e[0], e[1], e[2])
             }
         };
+        let scale = match &self.backend {
+            Backend::Heading(g) => g.estimate(j)[3],
+            _ => 1.0,
+        };
         Step {
             x,
             y,
             heading: wrap_angle(s.heading + theta + offset),
+            step_length: s.step_length * scale,
             ..s
         }
     }
@@ -390,21 +624,38 @@ impl MethodRunner {
     /// Ends the stream: `last_fixes` go to the newest step, then the graph is converged.
     ///
     /// # Errors
-    /// When no reliable fix with a yaw ever placed PDR in the map frame, or solving fails.
+    /// When no reliable fix with a camera yaw (or two far enough apart) ever placed PDR in the
+    /// map frame, or solving fails.
     pub fn finish(mut self, last_fixes: &[Fix]) -> Result<(MethodOutput, Option<Vec<LogRow>>)> {
-        if self.theta.is_none() {
+        let n = self.steps.len();
+        if !last_fixes.is_empty() && n > 0 {
+            let fixes: Vec<NodeFix> = last_fixes
+                .iter()
+                .map(|f| NodeFix {
+                    node: n - 1,
+                    fix: *f,
+                })
+                .collect();
+            if self.settled {
+                self.admit(&fixes)?;
+            } else {
+                self.start_fixes.extend(fixes);
+                self.start_frame()?;
+            }
+        }
+        if self.frame.is_none() {
             return Err(Error::invalid(
                 "<observations>",
-                "no reliable fix with a camera yaw near a step: PDR cannot be placed in the map",
+                "no reliable fix with a camera yaw (or two far enough apart) near the steps: PDR \
+                 cannot be placed in the map",
             ));
         }
-        let n = self.steps.len();
-        if !last_fixes.is_empty() {
-            for f in last_fixes {
-                self.add_fix(n - 1, f)?;
+        if !self.settled {
+            if let Some(f) = &self.frame {
+                self.fixes_gated += f.inliers.iter().filter(|b| !**b).count();
             }
-            self.update()?;
         }
+        self.fixes_gated += self.candidates.len();
         let fixes_rejected = match &mut self.backend {
             Backend::Paper(s) => {
                 s.converge(CONVERGE_TOLERANCE, CONVERGE_MAX_PASSES)?;
@@ -412,15 +663,13 @@ impl MethodRunner {
             }
             Backend::Heading(s) => {
                 s.converge(CONVERGE_TOLERANCE, CONVERGE_MAX_PASSES)?;
-                count_rejected(s.unary_factors().map(|(_, f, w)| {
-                    let k = match f {
-                        HeadingUnary::Position(p) => p.kernel,
-                        HeadingUnary::Yaw(y) => y.kernel,
-                    };
-                    (k, w)
-                }))
+                count_rejected(s.unary_factors().map(|(_, f, w)| (f.kernel(), w)))
             }
             Backend::Pdr | Backend::Dw => 0,
+        };
+        let final_scale = match &self.backend {
+            Backend::Heading(s) if n > 0 => s.estimate(n - 1)[3],
+            _ => 1.0,
         };
         let smoothed = (0..n).map(|j| self.state(j)).collect();
         Ok((
@@ -429,12 +678,26 @@ impl MethodRunner {
                 smoothed,
                 realtime: self.realtime,
                 update_micros: self.micros,
+                fix_update_micros: self.fix_micros,
                 fixes_used: self.fixes_used,
                 fixes_rejected,
+                fixes_gated: self.fixes_gated,
+                reacquisitions: self.reacquisitions,
+                final_scale,
             },
             self.log,
         ))
     }
+}
+
+/// `r^T (C + s2 I)^-1 r` for a 2-D innovation `r`, covariance `C` and isotropic variance `s2`.
+fn mahalanobis2(r: [f64; 2], c: [[f64; 2]; 2], s2: f64) -> f64 {
+    let (a, b, d) = (c[0][0] + s2, 0.5 * (c[0][1] + c[1][0]), c[1][1] + s2);
+    let det = a * d - b * b;
+    if !(det > 0.0) {
+        return f64::INFINITY;
+    }
+    (d * r[0] * r[0] - 2.0 * b * r[0] * r[1] + a * r[1] * r[1]) / det
 }
 
 fn count_rejected(it: impl Iterator<Item = (Kernel, f64)>) -> usize {
@@ -449,5 +712,6 @@ fn heading_step(config: &FusionConfig, length: f64, heading: f64) -> HeadingStep
         sigma_along: config.heading_sigma_along_m,
         sigma_cross: config.heading_sigma_cross_m,
         sigma_offset: config.offset_sigma_rad,
+        sigma_scale: config.scale_sigma_per_step,
     }
 }

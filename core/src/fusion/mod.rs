@@ -2,6 +2,7 @@
 //!
 //! - [`robust`]: robust kernels (none, Tukey eq. 11, Huber, Cauchy).
 //! - [`factors`]: the factors of the paper's model (eq. 8, 9) and of the heading model.
+//! - [`frame`]: the robust frame start (`map_from_pdr` from several fixes).
 //! - [`smoother`]: the incremental chain smoother (iSAM2 specialised to a chain).
 //! - [`batch`]: the batch IRLS/Levenberg-Marquardt reference solver.
 //! - [`config`]: the `[fusion]` tunables and noise laws.
@@ -18,6 +19,7 @@ pub mod config;
 pub mod engine;
 pub mod factor_log;
 pub mod factors;
+pub mod frame;
 pub mod methods;
 pub mod observations;
 pub mod replay;

@@ -69,15 +69,18 @@ pub enum NewFactorWeight {
 
 impl Default for SmootherConfig {
     /// Tuned to keep the incremental estimate within a millimetre of the batch optimum on
-    /// walks with a fix every few steps, at a few microseconds per step; new robust factors
-    /// weighted at the current estimate, as GTSAM's ISAM2 (the factor-log replay semantics).
+    /// walks with a fix every few steps, at a few microseconds per step. New robust factors
+    /// start at weight 1 ([`NewFactorWeight::LeastSquares`]): the fusion admits a fix only after
+    /// its innovation gate (which weighs it against the estimate's marginal), so an admitted fix
+    /// is believed first and re-weighted at the moved estimate. The one default of `run`, `fuse`
+    /// and the tests; the factor log records it (`solver` row).
     fn default() -> Self {
         SmootherConfig {
             relinearize_threshold: 1e-3,
             weight_threshold: 1e-4,
             wildfire_threshold: 1e-6,
-            max_iterations: 4,
-            new_factor_weight: NewFactorWeight::AtEstimate,
+            max_iterations: 8,
+            new_factor_weight: NewFactorWeight::LeastSquares,
         }
     }
 }
@@ -154,6 +157,8 @@ pub struct ChainSmoother<const D: usize, U, B> {
     dirty: usize,
     /// Oldest state whose solution changed in the last back-substitution.
     changed_low: usize,
+    /// Information matrix of the newest state from its last elimination (its marginal).
+    root_info: SMatrix<f64, D, D>,
 }
 
 fn graph_error(message: String) -> Error {
@@ -173,6 +178,7 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
             unaries: Vec::new(),
             dirty: 0,
             changed_low: 0,
+            root_info: SMatrix::zeros(),
         })
     }
 
@@ -236,18 +242,27 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
         Ok(last + 1)
     }
 
-    /// Adds a unary factor on state `node`, weighted at the current estimate of that state.
+    /// Adds a unary factor on state `node`, starting with the weight of the configured
+    /// [`NewFactorWeight`].
     ///
     /// # Errors
     /// When `node` does not exist.
     pub fn add_unary(&mut self, node: usize, factor: U) -> Result<()> {
+        self.add_unary_with(node, factor, self.config.new_factor_weight)
+    }
+
+    /// Adds a unary factor on state `node` starting with the weight rule `start`.
+    ///
+    /// # Errors
+    /// When `node` does not exist.
+    pub fn add_unary_with(&mut self, node: usize, factor: U, start: NewFactorWeight) -> Result<()> {
         if node >= self.nodes.len() {
             return Err(graph_error(format!(
                 "unary factor on state {node}, but only {} states exist",
                 self.nodes.len()
             )));
         }
-        let weight = match self.config.new_factor_weight {
+        let weight = match start {
             NewFactorWeight::AtEstimate => {
                 let x = self.estimate(node);
                 factor.kernel().weight(factor.linearize(&x).e.norm())
@@ -271,6 +286,16 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
     pub fn memory_bytes(&self) -> usize {
         self.nodes.capacity() * std::mem::size_of::<Node<D, B>>()
             + self.unaries.capacity() * std::mem::size_of::<UnaryEntry<U>>()
+    }
+
+    /// Marginal covariance of the newest state (the inverse of its information after the last
+    /// elimination: the root of the Bayes tree holds it at no extra cost). None when factors
+    /// were added since the last [`ChainSmoother::update`] or the information is singular.
+    pub fn newest_covariance(&self) -> Option<SMatrix<f64, D, D>> {
+        if self.nodes.is_empty() || self.dirty < self.nodes.len() {
+            return None;
+        }
+        self.root_info.cholesky().map(|c| c.inverse())
     }
 
     /// Current estimate of state `k` (panics on a bad index, like slice indexing).
@@ -369,6 +394,7 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
                     "the newest state {k} is not determined (no prior or fix reaches it)"
                 ))
             })?;
+            self.root_info = h;
             let node = &mut self.nodes[k];
             node.cond_d = chol.solve(&g);
             node.cond_g = SMatrix::zeros();
