@@ -153,7 +153,7 @@ impl Default for FusionConfig {
             gate_sigmas: 3.5,
             consensus_fixes: 3,
             consensus_gate_sigmas: 7.0,
-            consensus_drift_fraction: 0.05,
+            consensus_drift_fraction: 0.15,
             smoother: SmootherConfig::default(),
         }
     }

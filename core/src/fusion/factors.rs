@@ -298,12 +298,7 @@ impl BetweenFactor<4> for HeadingStep {
     fn predict(&self, a: &SVector<f64, 4>) -> SVector<f64, 4> {
         let phi = self.heading + a[2];
         let len = self.length * a[3];
-        SVector::<f64, 4>::new(
-            a[0] + len * phi.cos(),
-            a[1] + len * phi.sin(),
-            a[2],
-            a[3],
-        )
+        SVector::<f64, 4>::new(a[0] + len * phi.cos(), a[1] + len * phi.sin(), a[2], a[3])
     }
     fn is_linear(&self) -> bool {
         false

@@ -104,6 +104,8 @@ pub struct MethodOutput {
     pub fixes_gated: usize,
     /// Re-acquisitions by consensus.
     pub reacquisitions: usize,
+    /// Admitted fixes whose walking direction was kept out by the gate (position used only).
+    pub yaws_gated: usize,
     /// Final step-length scale (heading model; 1 otherwise).
     pub final_scale: f64,
 }
@@ -134,6 +136,7 @@ pub struct MethodRunner {
     log: Option<Vec<LogRow>>,
     fixes_used: usize,
     fixes_gated: usize,
+    yaws_gated: usize,
     reacquisitions: usize,
     /// Fixes that arrived before the map frame existed and could not define it (no yaw).
     pub dropped_before_frame: usize,
@@ -186,6 +189,7 @@ impl MethodRunner {
             log: record_log.then(Vec::new),
             fixes_used: 0,
             fixes_gated: 0,
+            yaws_gated: 0,
             reacquisitions: 0,
             dropped_before_frame: 0,
         })
@@ -422,12 +426,18 @@ impl MethodRunner {
             Backend::Paper(s) => {
                 let c = s.newest_covariance()?;
                 let e = s.estimate(k);
-                Some(([e[0], e[1]], [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]]))
+                Some((
+                    [e[0], e[1]],
+                    [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]],
+                ))
             }
             Backend::Heading(s) => {
                 let c = s.newest_covariance()?;
                 let e = s.estimate(k);
-                Some(([e[0], e[1]], [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]]))
+                Some((
+                    [e[0], e[1]],
+                    [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]],
+                ))
             }
             Backend::Pdr | Backend::Dw => None,
         }
@@ -550,6 +560,27 @@ impl MethodRunner {
             }
         }
         let start = NewFactorWeight::LeastSquares;
+        // The walking direction of a fix enters only when it agrees with the estimate's offset
+        // within the gate (offset marginal plus the fix's yaw sigma): a yaw taken at a corner
+        // must not bend the heading before the kernel can weigh it.
+        let yaw_sigma = self.config.yaw_sigma(fix.inliers);
+        let yaw_ok = match (&self.backend, yaw) {
+            (Backend::Heading(s), Some(yaw)) if self.settled => match s.newest_covariance() {
+                Some(c) => {
+                    let e = s.estimate(node);
+                    let r = wrap_angle(heading + e[2] - yaw);
+                    r * r <= self.config.gate_sigmas.powi(2) * (c[(2, 2)] + yaw_sigma.powi(2))
+                }
+                None => true,
+            },
+            (Backend::Heading(_), Some(yaw)) => {
+                wrap_angle(yaw - heading).abs() <= self.config.frame_yaw_tolerance_rad
+            }
+            _ => true,
+        };
+        if !yaw_ok {
+            self.yaws_gated += 1;
+        }
         match &mut self.backend {
             Backend::Pdr => return Ok(()),
             Backend::Dw => {}
@@ -559,13 +590,13 @@ impl MethodRunner {
             }
             Backend::Heading(s) => {
                 s.add_unary_with(node, HeadingUnary::Position(position), start)?;
-                if let (true, Some(yaw)) = (self.config.use_fix_yaw, yaw) {
+                if let (true, true, Some(yaw)) = (self.config.use_fix_yaw, yaw_ok, yaw) {
                     s.add_unary_with(
                         node,
                         HeadingUnary::Yaw(YawFix {
                             heading,
                             yaw,
-                            sigma: self.config.yaw_sigma(fix.inliers),
+                            sigma: yaw_sigma,
                             kernel: self.kernel,
                         }),
                         start,
@@ -683,6 +714,7 @@ impl MethodRunner {
                 fixes_rejected,
                 fixes_gated: self.fixes_gated,
                 reacquisitions: self.reacquisitions,
+                yaws_gated: self.yaws_gated,
                 final_scale,
             },
             self.log,
