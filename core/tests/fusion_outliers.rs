@@ -28,8 +28,11 @@ fn rmse_at(outliers: f64) -> [(f64, f64); 5] {
             false,
         )
         .unwrap();
+        // Neither kernel nor innovation gate: plain least squares.
         let plain = FusionConfig {
             kernel: KernelKind::None,
+            gate_sigmas: 1e9,
+            consensus_gate_sigmas: 1e9,
             ..tukey
         };
         let nk = run(
@@ -74,14 +77,17 @@ fn tukey_graph_shrugs_off_outliers_that_ruin_dw_and_the_plain_graph() {
     }
     let clean = table[0];
     let at30 = table[2];
-    // Goal: at 30% outliers, the Tukey graphs stay within 20% of their outlier-free RMSE ...
-    for m in [0, 1] {
-        assert!(
-            at30[m].0 <= 1.2 * clean[m].0,
-            "method {m}: {} vs clean {}",
-            at30[m].0,
-            clean[m].0
-        );
+    // Goal: at 10%, 30% and 50% outliers, the Tukey graphs stay within 20% (10%, 30%) and 35%
+    // (50%) of their outlier-free RMSE, smoothed and live ...
+    for (level, bound) in [(1, 1.2), (2, 1.2), (3, 1.35)] {
+        for m in [0, 1] {
+            let (s, l) = table[level][m];
+            assert!(
+                s <= bound * clean[m].0 && l <= bound * clean[m].1,
+                "method {m} at level {level}: {s}/{l} vs clean {:?}",
+                clean[m]
+            );
+        }
     }
     // ... while DW and the graph without kernel are several (>= 3) times worse than that.
     for m in [2, 3] {

@@ -2,10 +2,12 @@
 //! (`p_ref = s · R · p_est + t`) chosen by [`AlignMode`].
 //!
 //! - `none`: identity (the estimate is already in the reference frame).
-//! - `start`: for PDR in its own frame. Against a marker reference, an estimate with an origin
-//!   (a trajectory CSV: the position before its first step) has its origin moved onto the first
-//!   reference point (the walk starts where the reference starts; anchor time `t_a` = first
-//!   reference time). Otherwise (dense TUM reference, or no origin) the estimate's position at
+//! - `start`: for PDR in its own frame. Against a marker reference that begins no later than
+//!   the estimate's first step, an estimate with an origin (a trajectory CSV: the position
+//!   before its first step) has its origin moved onto the first reference point (the walk starts
+//!   where the reference starts; anchor time `t_a` = first reference time). Otherwise (dense TUM
+//!   reference, no origin, or a reference that begins later, e.g. 60 s into the log when the
+//!   walker first walks to the start point) the estimate's position at
 //!   `t_a = max(first reference time, first estimate time)` is moved onto the reference at `t_a`
 //!   (both interpolated linearly in time). It is then rotated about z so that its displacement
 //!   from the anchor to the time of the first reference point at least
@@ -90,8 +92,8 @@ pub fn start_alignment(
         return Err("empty trajectory".into());
     };
     let (t_a, ref_a, est_a) = match origin {
-        Some(o) => (r0.t, r0.position(), o),
-        None => {
+        Some(o) if r0.t <= e0.t => (r0.t, r0.position(), o),
+        _ => {
             let t_a = r0.t.max(e0.t);
             let (Some(ref_a), Some((est_a, _))) =
                 (reference_at(reference, t_a), estimate_at(estimate, t_a))
@@ -197,5 +199,41 @@ mod tests {
             (a.apply(&Vector3::new(-1.0, 0.0, 0.0)) - Vector3::new(10.0, 4.0, 0.0)).norm() < 1e-12
         );
         assert!((a.apply(&est[4].position) - Vector3::new(10.0, 9.0, 0.0)).norm() < 1e-12);
+    }
+
+    /// A reference that begins 60 s into the walk (the walker first walked to the start point):
+    /// the anchor is the estimate at the reference's first time, not the estimate's origin.
+    #[test]
+    fn start_alignment_anchors_at_a_late_reference_start() {
+        // 100 s of walking along +x at 1 m/s from t = 0; the reference starts at t = 60 at
+        // (0, 0) and walks along +y.
+        let est: Vec<_> = (0..100)
+            .map(|k| EstimatePoint {
+                t: k as f64 + 0.5,
+                position: Vector3::new(k as f64 + 0.5, 0.0, 0.0),
+                step: k,
+            })
+            .collect();
+        let refs = vec![
+            RefPoint {
+                t: 60.0,
+                x: 0.0,
+                y: 0.0,
+                z: None,
+                id: None,
+            },
+            RefPoint {
+                t: 70.0,
+                x: 0.0,
+                y: 10.0,
+                z: None,
+                id: None,
+            },
+        ];
+        let a = start_alignment(&refs, &est, Some(Vector3::zeros())).unwrap();
+        assert!((a.yaw_deg() - 90.0).abs() < 1e-9);
+        // The estimate at t = 60 (x = 60) lands on the reference start.
+        assert!((a.apply(&Vector3::new(60.0, 0.0, 0.0))).norm() < 1e-9);
+        assert!((a.apply(&Vector3::new(70.0, 0.0, 0.0)) - Vector3::new(0.0, 10.0, 0.0)).norm() < 1e-9);
     }
 }

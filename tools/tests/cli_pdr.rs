@@ -142,6 +142,8 @@ fn calibrate_on_markers_fits_k_and_run_accepts_the_config() {
         s(&markers),
         "--out-config",
         s(&cfg),
+        "--fit",
+        "length",
     ]));
     assert!(
         stdout.contains("K = ") && stdout.contains("39.00 m"),
@@ -186,8 +188,21 @@ fn humolire_walk_runs_and_calibration_reproduces_the_known_length() {
     ]));
     println!("{stdout}");
     let fitted = PdrConfig::load(&cfg).unwrap();
-    // The shipped default K is the one fitted on this walk.
+    // The shipped default K is the one fitted on this walk by the similarity scale.
     assert!((fitted.step_length.k - PdrConfig::default().step_length.k).abs() < 1e-4);
+    // The length fit makes PDR as long as the marker polyline, which cuts the corners.
+    let stdout = ok(&reloc_pdr(&[
+        "calibrate",
+        "--imu",
+        s(&walk),
+        "--reference",
+        s(&walk),
+        "--out-config",
+        s(&cfg),
+        "--fit",
+        "length",
+    ]));
+    println!("{stdout}");
     let (out, tum) = (dir.path().join("traj.csv"), dir.path().join("traj.tum"));
     let output = reloc_pdr(&[
         "run",

@@ -268,6 +268,11 @@ impl MethodRunner {
             return Ok(());
         };
         let agreeing = fit.position_inliers();
+        if agreeing == 0 {
+            // The start fixes disagree with each other (e.g. two, far apart): keep the previous
+            // frame (if any) and wait for more.
+            return self.rebuild();
+        }
         self.settled = agreeing >= self.config.frame_fixes
             || self.start_fixes.len() >= self.config.frame_max_fixes;
         self.frame = Some(fit);

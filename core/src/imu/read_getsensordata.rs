@@ -2,8 +2,10 @@
 //! comment lines, one line per sensor event tagged by a four-letter type:
 //! `ACCE;AppTimestamp;SensorTimestamp;Acc_X;Acc_Y;Acc_Z;Accuracy` (m/s²) and
 //! `GYRO;AppTimestamp;SensorTimestamp;Gyr_X;Gyr_Y;Gyr_Z;Accuracy` (rad/s), times in seconds,
-//! typically 50 Hz. Other line types (`MAGN`, `POSI`, `WIFI`, ...) are ignored; the accuracy
-//! field is optional and ignored, and a trailing `;` is allowed.
+//! typically 50 Hz. Other line types (four upper-case letters or digits: `MAGN`, `POSI`, `WIFI`,
+//! `BLE4`, `GNSS`, `LIGH`, `SOUN`, `PROX`, ...) are skipped and counted (logged per type); the
+//! accuracy field is optional and ignored, and a trailing `;` is allowed. Timestamps in
+//! milliseconds (a median ACCE interval of a second or more) are refused with a clear message.
 //!
 //! # Time
 //! `SensorTimestamp` is when the sensor took the sample, `AppTimestamp` when the app received
@@ -29,6 +31,8 @@ const TAG_LEN: usize = 4;
 const COMMENT: char = '%';
 /// Fields of an ACCE/GYRO line without and with the accuracy field.
 const FIELD_COUNTS: [usize; 2] = [6, 7];
+/// A median accelerometer interval at least this long means the timestamps are not seconds.
+const MAX_MEDIAN_INTERVAL_S: f64 = 1.0;
 /// Rough bytes per line, to size buffers.
 const BYTES_PER_LINE: usize = 60;
 /// Names of the fields of ACCE lines.
@@ -62,6 +66,7 @@ pub(super) fn read(path: &Path) -> Result<RawImu> {
     let (mut acc_lines, mut gyro_lines) = (0usize, 0usize);
     let mut offset = f64::INFINITY;
     let mut fields = [""; 8];
+    let mut skipped: std::collections::BTreeMap<String, usize> = Default::default();
     for (number, line) in data_lines(&text, COMMENT) {
         let tag = line.split(';').next().unwrap_or("").trim();
         let (stream, columns) = match tag {
@@ -73,7 +78,13 @@ pub(super) fn read(path: &Path) -> Result<RawImu> {
                 gyro_lines += 1;
                 (&mut gyro, &GYRO_COLUMNS)
             }
-            t if t.len() == TAG_LEN && t.bytes().all(|b| b.is_ascii_uppercase()) => continue,
+            t if t.len() == TAG_LEN
+                && t.bytes()
+                    .all(|b| b.is_ascii_uppercase() || b.is_ascii_digit()) =>
+            {
+                *skipped.entry(t.to_string()).or_default() += 1;
+                continue;
+            }
             _ => {
                 let shown: String = line.chars().take(40).collect();
                 return Err(Error::parse(
@@ -115,7 +126,29 @@ pub(super) fn read(path: &Path) -> Result<RawImu> {
         s.iter_mut().for_each(|r| r.t += offset);
         s
     };
-    let acc = shift(acc.finish("ACCE lines")?);
+    if !skipped.is_empty() {
+        let list: Vec<String> = skipped.iter().map(|(t, n)| format!("{t} {n}")).collect();
+        tracing::info!(
+            "{}: skipped {} lines of other types ({})",
+            path.display(),
+            skipped.values().sum::<usize>(),
+            list.join(", ")
+        );
+    }
+    let acc = acc.finish("ACCE lines")?;
+    let mut steps: Vec<f64> = acc.windows(2).map(|w| w[1].t - w[0].t).collect();
+    steps.sort_by(f64::total_cmp);
+    if let Some(&median) = steps.get(steps.len() / 2) {
+        if median >= MAX_MEDIAN_INTERVAL_S {
+            return Err(Error::invalid(
+                path,
+                format!(
+                    "the median ACCE SensorTimestamp interval is {median} s: the timestamps look                      like milliseconds, but GetSensorData logs are in seconds (divide them by                      1000)"
+                ),
+            ));
+        }
+    }
+    let acc = shift(acc);
     let gyro = if gyro_lines == 0 {
         None
     } else {
@@ -190,5 +223,47 @@ mod tests {
         let (_d, p) = write("ACCE;0;0;0;0;9.8;3\nhello world\n");
         let e = read(&p).unwrap_err().to_string();
         assert!(e.contains("log.txt:2") && e.contains("hello"), "{e}");
+    }
+
+    /// A log with every GetSensorData line type (as a field log has them) loads: the other
+    /// types are skipped, blank lines included, and line numbers stay right after them.
+    #[test]
+    fn every_line_type_loads_and_blank_lines_keep_line_numbers() {
+        let others = [
+            "MAGN;0.01;100.0;1;2;3;0",
+            "PRES;0.01;100.0;1013.2;0",
+            "AHRS;0.01;100.0;1;2;3;0.1;0.2;0.3;0",
+            "GNSS;0.01;100.0;40.3;-3.4;650;10;12;0;0;3;4",
+            "WIFI;0.01;100.0;eduroam;00:11:22:33:44:55;2412;-70",
+            "BLE4;0.01;100.0;12:34:56:78:9A:BC;-80;-59;ibeacon",
+            "LIGH;0.01;100.0;250;0",
+            "SOUN;0.01;100.0;0.02;-60;0",
+            "PROX;0.01;100.0;5;0",
+            "HUMI;0.01;100.0;40;0",
+            "TEMP;0.01;100.0;22;0",
+            "POSI;0.01;1;40.3;-3.4;0;0",
+        ];
+        let mut body = String::from("% LogFile\n\n");
+        for (k, o) in others.iter().enumerate() {
+            let t = 100.0 + 0.02 * k as f64;
+            body.push_str(&format!("{o}\nACCE;{};{t};0.1;0.2;9.8;3\n\n", t - 99.9));
+            body.push_str(&format!("GYRO;{};{};0;0;0.01;3\n", t - 99.9, t + 0.005));
+        }
+        let (_d, p) = write(&body);
+        let raw = read(&p).unwrap();
+        assert_eq!(raw.acc.len(), others.len());
+        assert_eq!(raw.gyro.unwrap().len(), others.len());
+        let (_d, p) = write("ACCE;0;0;0;0;9.8;3\n\n\nWIFI;1;1;x;y;1;2\nACCE;0.02;0.02;0;zz;9.8;3\n");
+        let e = read(&p).unwrap_err().to_string();
+        assert!(e.contains("log.txt:5") && e.contains("Acc_Y"), "{e}");
+    }
+
+    #[test]
+    fn millisecond_timestamps_are_refused() {
+        let (_d, p) = write(
+            "ACCE;1000;1000;0;0;9.8;3\nACCE;1020;1020;0;0;9.8;3\nACCE;1040;1040;0;0;9.8;3\n",
+        );
+        let e = read(&p).unwrap_err().to_string();
+        assert!(e.contains("milliseconds") && e.contains("log.txt"), "{e}");
     }
 }

@@ -110,6 +110,127 @@ pub fn calibrate_k(steps: &[Step], k_used: f64, segments: &[PathSegment]) -> Res
     })
 }
 
+/// Result of fitting K by the scale of a robust similarity between PDR and the markers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KSimilarity {
+    /// Fitted Weinberg K (`k_used` times the similarity's scale), m / (m/s²)^(1/4).
+    pub k: f64,
+    /// Scale of the fitted 2-D similarity (PDR -> markers).
+    pub scale: f64,
+    /// Markers inside the PDR span.
+    pub markers: usize,
+    /// Markers kept by the robust fit.
+    pub inliers: usize,
+    /// RMS residual of the kept markers after the fit, metres.
+    pub residual_rms: f64,
+}
+
+/// Rounds of the trimmed similarity fit.
+const SIMILARITY_ROUNDS: usize = 5;
+/// A marker is kept while its residual is at most this many times the median residual ...
+const SIMILARITY_TRIM: f64 = 3.0;
+/// ... or this many metres, whichever is larger.
+const SIMILARITY_FLOOR_M: f64 = 0.5;
+
+/// PDR position at time `t` by linear interpolation between steps (None outside them).
+fn pdr_position_at(steps: &[Step], t: f64) -> Option<[f64; 2]> {
+    let k = steps.iter().position(|s| s.t >= t)?;
+    if k == 0 {
+        return (steps[0].t == t).then(|| [steps[0].x, steps[0].y]);
+    }
+    let (a, b) = (&steps[k - 1], &steps[k]);
+    let u = (t - a.t) / (b.t - a.t);
+    Some([a.x + u * (b.x - a.x), a.y + u * (b.y - a.y)])
+}
+
+/// Fits K so that PDR has the size of the marked path: `K = k_used * s` with `s` the scale of
+/// the 2-D similarity (Umeyama, [`crate::geometry::umeyama`]) between the PDR positions at the
+/// marker times and the markers (`[t, x, y]`), trimmed robustly (markers whose residual exceeds
+/// 3x the median, and 0.5 m, are dropped and the fit repeated). Unlike a length fit, a route
+/// that turns between two markers does not shorten K: the markers' positions, not a polyline
+/// through them, are matched.
+///
+/// # Errors
+/// [`Error::Config`] when `k_used` is not positive, fewer than 3 markers fall inside the PDR
+/// span, or the fit is degenerate.
+pub fn calibrate_k_similarity(
+    steps: &[Step],
+    k_used: f64,
+    markers: &[[f64; 3]],
+) -> Result<KSimilarity> {
+    use nalgebra::Vector3;
+    if !(k_used.is_finite() && k_used > 0.0) {
+        return Err(Error::Config(format!(
+            "calibration: K used must be positive, got {k_used}"
+        )));
+    }
+    let mut src = Vec::new();
+    let mut dst = Vec::new();
+    for m in markers {
+        if let Some(p) = pdr_position_at(steps, m[0]) {
+            src.push(Vector3::new(p[0], p[1], 0.0));
+            dst.push(Vector3::new(m[1], m[2], 0.0));
+        }
+    }
+    let n = src.len();
+    if n < 3 {
+        return Err(Error::Config(format!(
+            "calibration: {n} markers inside the PDR span, at least 3 are needed"
+        )));
+    }
+    let mut keep = vec![true; n];
+    let mut fit = None;
+    for _ in 0..SIMILARITY_ROUNDS {
+        let (s, d): (Vec<_>, Vec<_>) = src
+            .iter()
+            .zip(&dst)
+            .zip(&keep)
+            .filter(|(_, k)| **k)
+            .map(|((a, b), _)| (*a, *b))
+            .unzip();
+        let sim = crate::geometry::umeyama(&s, &d, 2, true)
+            .map_err(|e| Error::Config(format!("calibration: similarity fit failed: {e}")))?;
+        let residuals: Vec<f64> = src
+            .iter()
+            .zip(&dst)
+            .map(|(a, b)| (sim.apply(a) - b).norm())
+            .collect();
+        let mut sorted: Vec<f64> = residuals
+            .iter()
+            .zip(&keep)
+            .filter(|(_, k)| **k)
+            .map(|(r, _)| *r)
+            .collect();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        let limit = (SIMILARITY_TRIM * median).max(SIMILARITY_FLOOR_M);
+        let next: Vec<bool> = residuals.iter().map(|r| *r <= limit).collect();
+        let kept = next.iter().filter(|k| **k).count();
+        let rms = (residuals
+            .iter()
+            .zip(&keep)
+            .filter(|(_, k)| **k)
+            .map(|(r, _)| r * r)
+            .sum::<f64>()
+            / keep.iter().filter(|k| **k).count() as f64)
+            .sqrt();
+        fit = Some((sim.scale, keep.iter().filter(|k| **k).count(), rms));
+        if next == keep || kept < 3 {
+            break;
+        }
+        keep = next;
+    }
+    let (scale, inliers, residual_rms) =
+        fit.ok_or_else(|| Error::Config("calibration: no fit".into()))?;
+    Ok(KSimilarity {
+        k: k_used * scale,
+        scale,
+        markers: n,
+        inliers,
+        residual_rms,
+    })
+}
+
 #[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 #[cfg(test)]
 mod tests {
@@ -180,5 +301,40 @@ mod tests {
         }];
         assert!(calibrate_k(&[step(5.0, 0.7)], 0.4, &segs).is_err());
         assert!(calibrate_k(&[step(0.5, 0.7)], 0.4, &[]).is_err());
+    }
+
+    /// PDR walks an L at 0.9 of the true size; one marker is 20 m off: K comes out / 0.9.
+    #[test]
+    fn similarity_calibration_recovers_the_scale_and_drops_a_wrong_marker() {
+        let steps: Vec<Step> = (0..100)
+            .map(|i| {
+                let (x, y) = if i < 50 {
+                    (0.63 * i as f64, 0.0)
+                } else {
+                    (0.63 * 50.0, 0.63 * (i - 50) as f64)
+                };
+                Step {
+                    t: i as f64,
+                    step: i,
+                    x,
+                    y,
+                    heading: 0.0,
+                    step_length: 0.63,
+                }
+            })
+            .collect();
+        // Truth: PDR / 0.9, rotated by 90 degrees, shifted.
+        let mut markers: Vec<[f64; 3]> = (0..10)
+            .map(|k| {
+                let s = &steps[k * 10 + 5];
+                [s.t, 5.0 - s.y / 0.9, 2.0 + s.x / 0.9]
+            })
+            .collect();
+        markers[3][1] += 20.0;
+        let c = calibrate_k_similarity(&steps, 0.45, &markers).unwrap();
+        assert!((c.scale - 1.0 / 0.9).abs() < 1e-9, "{c:?}");
+        assert!((c.k - 0.5).abs() < 1e-9);
+        assert_eq!((c.markers, c.inliers), (10, 9));
+        assert!(calibrate_k_similarity(&steps, 0.45, &markers[..2]).is_err());
     }
 }

@@ -1,12 +1,13 @@
-//! `reloc-pdr calibrate`: Fit the Weinberg step-length coefficient K on a walk of known length.
+//! `reloc-pdr calibrate`: Fit the Weinberg step-length coefficient K on a walk with markers.
 //!
-//! The known path is the polyline through the reference points in time order: for a humolire
-//! folder the start position, then marker 0, 1, ..., N−1; for a marker CSV `t,x,y[,id]` the
-//! consecutive markers. Each leg is a segment of known length walked between the two pass
-//! times. PDR runs with the base config (`--config` or the defaults) and
-//! `reloc_pdr_core::pdr::calibrate_k` fits K = known distance / Σ (a_z,max − a_z,min)^(1/4)
-//! over the steps in the walked span. The full effective config with that K is written to
-//! `--out-config`; `run --config` uses it.
+//! PDR runs with the base config (`--config` or the defaults). `--fit similarity` (the default,
+//! `reloc_pdr_core::pdr::calibrate_k_similarity`): K = K_used times the scale of a robust 2-D
+//! similarity between the PDR positions at the marker times and the markers (for a humolire
+//! folder the start position, then marker 0, 1, ...; for a marker CSV `t,x,y[,id]` the
+//! markers). `--fit length` (`calibrate_k`): K = length of the polyline through the markers /
+//! Σ (a_z,max − a_z,min)^(1/4) over the steps in the walked span; it comes out short where the
+//! route turns between two markers (the polyline cuts the corner). The full effective config
+//! with that K is written to `--out-config`; `run --config` uses it.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -14,7 +15,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use reloc_pdr_core::imu::ImuFormat;
 use reloc_pdr_core::io::write_atomic;
-use reloc_pdr_core::pdr::{calibrate_k, KCalibration, PathSegment, PdrConfig};
+use reloc_pdr_core::pdr::{calibrate_k, calibrate_k_similarity, PathSegment, PdrConfig};
 use reloc_pdr_core::Error;
 use reloc_pdr_eval::reference::{load_reference, Reference, ReferenceFormat};
 
@@ -45,6 +46,18 @@ pub struct Args {
     /// Where to write the full effective config with the fitted K.
     #[arg(long, value_name = "CFG.toml")]
     pub out_config: PathBuf,
+    /// How K is fitted: the scale of a robust similarity to the markers, or the polyline length.
+    #[arg(long, value_enum, default_value_t = Fit::Similarity)]
+    pub fit: Fit,
+}
+
+/// `--fit`: what K is fitted to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Fit {
+    /// Marker positions: the scale of a robust 2-D similarity between PDR and the markers.
+    Similarity,
+    /// The polyline length through the markers.
+    Length,
 }
 
 /// Runs the subcommand.
@@ -66,22 +79,41 @@ pub fn execute(args: Args) -> Result<()> {
 
     let recording = load_recording(&args.imu, args.imu_format, args.rate)?;
     let steps = run_pdr_with_progress(&base, &recording)?;
-    let fit = calibrate_k(&steps, base.step_length.k, &segments)
-        .with_context(|| format!("cannot fit K on {}", args.imu.display()))?;
+    let (k, description) = match args.fit {
+        Fit::Length => {
+            let fit = calibrate_k(&steps, base.step_length.k, &segments)
+                .with_context(|| format!("cannot fit K on {}", args.imu.display()))?;
+            (
+                fit.k,
+                format!(
+                    "{} steps over {:.2} m known distance ({} segments), segment residual RMS \
+                     {:.3} m",
+                    fit.steps, fit.distance, fit.segments, fit.residual_rms
+                ),
+            )
+        }
+        Fit::Similarity => {
+            let markers: Vec<[f64; 3]> = reference.points.iter().map(|p| [p.t, p.x, p.y]).collect();
+            let fit = calibrate_k_similarity(&steps, base.step_length.k, &markers)
+                .with_context(|| format!("cannot fit K on {}", args.imu.display()))?;
+            (
+                fit.k,
+                format!(
+                    "similarity scale {:.4} x K used {:.4}, {} of {} markers kept, residual RMS \
+                     {:.3} m",
+                    fit.scale, base.step_length.k, fit.inliers, fit.markers, fit.residual_rms
+                ),
+            )
+        }
+    };
     let mut config = base;
-    config.step_length.k = fit.k;
+    config.step_length.k = k;
     config
         .validate()
         .context("the fitted K is not a valid step-length coefficient")?;
-    write_config(&args, &config, &fit)?;
+    write_config(&args, &config, &description)?;
     println!(
-        "K = {:.4} m/(m/s²)^(1/4): {} steps over {:.2} m known distance ({} segments), \
-         segment residual RMS {:.3} m; wrote {}",
-        fit.k,
-        fit.steps,
-        fit.distance,
-        fit.segments,
-        fit.residual_rms,
+        "K = {k:.4} m/(m/s²)^(1/4): {description}; wrote {}",
         args.out_config.display()
     );
     Ok(())
@@ -110,20 +142,17 @@ fn known_path(reference: &Reference) -> Result<Vec<PathSegment>> {
 }
 
 /// Writes the effective config, with a comment saying where K comes from.
-fn write_config(args: &Args, config: &PdrConfig, fit: &KCalibration) -> Result<()> {
+fn write_config(args: &Args, config: &PdrConfig, description: &str) -> Result<()> {
     let toml = config.to_toml()?;
     let path = &args.out_config;
     write_atomic(path, |w| {
         writeln!(
             w,
             "# PDR config written by `reloc-pdr calibrate --imu {} --reference {}`:\n\
-             # K fitted on {} steps over {:.2} m ({} segments, residual RMS {:.3} m).",
+             # K fitted ({:?}): {description}.",
             args.imu.display(),
             args.reference.display(),
-            fit.steps,
-            fit.distance,
-            fit.segments,
-            fit.residual_rms
+            args.fit,
         )
         .and_then(|()| w.write_all(toml.as_bytes()))
         .map_err(|e| Error::io(path, e))
