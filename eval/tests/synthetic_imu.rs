@@ -245,7 +245,8 @@ fn at_rest_the_accelerometer_reads_g_and_the_gyro_zero() {
 }
 
 /// With the default holding a standing phone is not still: sway and tremor move it a little
-/// (gyro about 0.5-1 °/s, |a| within a few 0.01 m/s² of g), as a hand-held phone does.
+/// (mean |gyro| of the order of 1 °/s, |a| within a few 0.01 m/s² of g), as a hand-held phone
+/// does.
 #[test]
 fn a_hand_held_phone_is_not_still_while_standing() {
     let config = WalkConfig {

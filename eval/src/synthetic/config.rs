@@ -418,7 +418,7 @@ impl Default for HoldConfig {
             hand_position_sd_m: 0.01,
             hand_angle_sd_deg: 1.0,
             hand_band_hz: [0.2, 1.5],
-            standing_sway_fraction: 0.3,
+            standing_sway_fraction: 0.1,
             tremor_position_sd_m: 1e-5,
             tremor_angle_sd_deg: 0.01,
             tremor_band_hz: [8.0, 12.0],

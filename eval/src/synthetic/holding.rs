@@ -19,7 +19,7 @@
 //!
 //! Hand sway is band-limited noise (a sum of 8 sinusoids with random frequencies in
 //! `hand_band_hz` and random phases, standard deviation `hand_position_sd_m` / `hand_angle_sd_deg`),
-//! at full strength while walking and at `standing_sway_fraction` (default 0.3) while standing
+//! at full strength while walking and at `standing_sway_fraction` (default 0.1) while standing
 //! (a held phone is never still). Physiological tremor (the same kind of noise in
 //! `tremor_band_hz`, default 8-12 Hz, σ = `tremor_position_sd_m` = 10 µm and
 //! `tremor_angle_sd_deg` = 0.01°, i.e. about 0.04 m/s² and 0.6 °/s) is always on.
