@@ -384,7 +384,7 @@ pub fn export_mapping(
             }
         }
         let error = err_sum / observed.len().max(1) as f64;
-        if !(error <= MAX_REPROJECTION_PX) {
+        if error.is_nan() || error > MAX_REPROJECTION_PX {
             dropped += 1;
             continue;
         }
