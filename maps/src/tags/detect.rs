@@ -1,0 +1,341 @@
+//! AprilTag detection in images through the `apriltag` crate (the AprilTag 3 C library, bundled
+//! by `apriltag-sys`).
+//!
+//! Corners are returned exactly as the library reports them (`apriltag_detection_t::p`), which
+//! is already COLMAP's pixel convention: the centre of the top-left pixel is at (0.5, 0.5) (the
+//! library maps decimated coordinates back with `(p - 0.5) * decimate + 0.5`). Order: for an
+//! upright tag seen from the front, bottom-left, bottom-right, top-right, top-left (counter-
+//! clockwise in the image, the order of `world/tags.csv`).
+//!
+//! Settings ([`DetectorConfig`]): `decimate` (`quad_decimate`, default 1: full resolution; 2
+//! halves the cost of quad finding on large images but loses small tags), `refine_edges`
+//! (default on: snaps each quad edge to the strongest gradient nearby, which is what keeps
+//! corners sub-pixel on sharp images; the AprilTag library's own test data was produced with
+//! it off), `sigma` (Gaussian blur before quad detection, default 0), `max_hamming` (bits
+//! corrected, default 1; 2 or more raises false positives on tag36h11 noticeably).
+
+use std::path::Path;
+
+use apriltag::{Detector, DetectorBuilder, Family, Image};
+use serde::{Deserialize, Serialize};
+
+use reloc_pdr_core::{Error, Result};
+
+/// AprilTag families the detector knows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TagFamily {
+    /// tag36h11 (the default; the simulator's tags).
+    Tag36h11,
+    /// tag25h9.
+    Tag25h9,
+    /// tag16h5.
+    Tag16h5,
+    /// tagStandard41h12.
+    TagStandard41h12,
+    /// tagStandard52h13.
+    TagStandard52h13,
+    /// tagCircle21h7.
+    TagCircle21h7,
+    /// tagCircle49h12.
+    TagCircle49h12,
+    /// tagCustom48h12.
+    TagCustom48h12,
+}
+
+impl TagFamily {
+    /// Every family, in the order of [`TagFamily::name`]'s list.
+    pub const ALL: [TagFamily; 8] = [
+        TagFamily::Tag36h11,
+        TagFamily::Tag25h9,
+        TagFamily::Tag16h5,
+        TagFamily::TagStandard41h12,
+        TagFamily::TagStandard52h13,
+        TagFamily::TagCircle21h7,
+        TagFamily::TagCircle49h12,
+        TagFamily::TagCustom48h12,
+    ];
+
+    /// The AprilTag library's name (`tag36h11`, ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            TagFamily::Tag36h11 => "tag36h11",
+            TagFamily::Tag25h9 => "tag25h9",
+            TagFamily::Tag16h5 => "tag16h5",
+            TagFamily::TagStandard41h12 => "tagStandard41h12",
+            TagFamily::TagStandard52h13 => "tagStandard52h13",
+            TagFamily::TagCircle21h7 => "tagCircle21h7",
+            TagFamily::TagCircle49h12 => "tagCircle49h12",
+            TagFamily::TagCustom48h12 => "tagCustom48h12",
+        }
+    }
+
+    /// Parses a family name (case-insensitive).
+    ///
+    /// # Errors
+    /// [`Error::Config`] listing the known names.
+    pub fn parse(name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|f| f.name().eq_ignore_ascii_case(name.trim()))
+            .ok_or_else(|| {
+                let known: Vec<&str> = Self::ALL.iter().map(|f| f.name()).collect();
+                Error::Config(format!(
+                    "unknown tag family `{name}` (known: {})",
+                    known.join(", ")
+                ))
+            })
+    }
+
+    fn family(self) -> Family {
+        match self {
+            TagFamily::Tag36h11 => Family::tag_36h11(),
+            TagFamily::Tag25h9 => Family::tag_25h9(),
+            TagFamily::Tag16h5 => Family::tag_16h5(),
+            TagFamily::TagStandard41h12 => Family::tag_standard_41h12(),
+            TagFamily::TagStandard52h13 => Family::tag_standard_52h13(),
+            TagFamily::TagCircle21h7 => Family::tag_circle_21h7(),
+            TagFamily::TagCircle49h12 => Family::tag_circle_49h12(),
+            TagFamily::TagCustom48h12 => Family::tag_custom_48h12(),
+        }
+    }
+}
+
+/// Detector settings (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DetectorConfig {
+    /// Tag family.
+    pub family: TagFamily,
+    /// `quad_decimate` (>= 1).
+    pub decimate: f32,
+    /// Edge refinement.
+    pub refine_edges: bool,
+    /// Gaussian blur sigma before quad detection (0: none).
+    pub sigma: f32,
+    /// Bits corrected (0-3).
+    pub max_hamming: usize,
+    /// Detector threads per image (1: images are processed in parallel instead).
+    pub threads: u8,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        Self {
+            family: TagFamily::Tag36h11,
+            decimate: 1.0,
+            refine_edges: true,
+            sigma: 0.0,
+            max_hamming: 1,
+            threads: 1,
+        }
+    }
+}
+
+impl DetectorConfig {
+    /// Checks the ranges.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the field.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.decimate.is_finite() && self.decimate >= 1.0) {
+            return Err(Error::Config(format!(
+                "tag detector decimate must be >= 1, got {}",
+                self.decimate
+            )));
+        }
+        if !(self.sigma.is_finite() && self.sigma >= 0.0) {
+            return Err(Error::Config(format!(
+                "tag detector sigma must be >= 0, got {}",
+                self.sigma
+            )));
+        }
+        if self.max_hamming > 3 {
+            return Err(Error::Config(format!(
+                "tag detector max_hamming must be 0..=3, got {}",
+                self.max_hamming
+            )));
+        }
+        if self.threads == 0 {
+            return Err(Error::Config("tag detector threads must be >= 1".into()));
+        }
+        Ok(())
+    }
+}
+
+/// One detected tag in one image.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TagDetection {
+    /// Tag id within its family.
+    pub id: u32,
+    /// Corners in pixels (COLMAP convention), detector order.
+    pub corners: [[f64; 2]; 4],
+    /// Centre in pixels.
+    pub center: [f64; 2],
+    /// Bits corrected.
+    pub hamming: u32,
+    /// The library's decision margin (higher is more confident).
+    pub decision_margin: f32,
+}
+
+/// An AprilTag detector (one per thread: the C detector is not shareable).
+pub struct TagDetector {
+    detector: Detector,
+    config: DetectorConfig,
+}
+
+impl std::fmt::Debug for TagDetector {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TagDetector")
+            .field("config", &self.config)
+            .finish()
+    }
+}
+
+impl TagDetector {
+    /// A detector with these settings.
+    ///
+    /// # Errors
+    /// [`Error::Config`] for settings out of range or when the library refuses them.
+    pub fn new(config: DetectorConfig) -> Result<Self> {
+        config.validate()?;
+        let mut detector = DetectorBuilder::new()
+            .add_family_bits(config.family.family(), config.max_hamming)
+            .build()
+            .map_err(|e| Error::Config(format!("AprilTag detector: {e}")))?;
+        detector.set_decimation(config.decimate);
+        detector.set_refine_edges(config.refine_edges);
+        detector.set_sigma(config.sigma);
+        detector.set_thread_number(config.threads);
+        Ok(Self { detector, config })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &DetectorConfig {
+        &self.config
+    }
+
+    /// Detects tags in an 8-bit grey image (row-major, `width * height` bytes), sorted by id
+    /// then by centre (deterministic).
+    ///
+    /// # Errors
+    /// [`Error::Config`] when the buffer does not match the size.
+    pub fn detect_gray(
+        &mut self,
+        width: usize,
+        height: usize,
+        pixels: &[u8],
+    ) -> Result<Vec<TagDetection>> {
+        if width == 0 || height == 0 || pixels.len() != width * height {
+            return Err(Error::Config(format!(
+                "grey image of {width} x {height} needs {} bytes, got {}",
+                width * height,
+                pixels.len()
+            )));
+        }
+        let mut img = Image::zeros_with_stride(width, height, width)
+            .map_err(|e| Error::Config(format!("AprilTag image buffer: {e}")))?;
+        img.as_slice_mut().copy_from_slice(pixels);
+        let mut out: Vec<TagDetection> = self
+            .detector
+            .detect(&img)
+            .iter()
+            .map(|d| TagDetection {
+                id: d.id() as u32,
+                corners: d.corners(),
+                center: d.center(),
+                hamming: d.hamming() as u32,
+                decision_margin: d.decision_margin(),
+            })
+            .collect();
+        out.sort_by(|a, b| {
+            a.id.cmp(&b.id)
+                .then(a.center[1].total_cmp(&b.center[1]))
+                .then(a.center[0].total_cmp(&b.center[0]))
+        });
+        Ok(out)
+    }
+
+    /// Loads an image file (PNG or JPEG, converted to grey) and detects tags in it.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] naming the file when it cannot be read or decoded.
+    pub fn detect_file(&mut self, path: &Path) -> Result<Vec<TagDetection>> {
+        let grey = image::open(path)
+            .map_err(|e| Error::invalid(path, format!("cannot decode image: {e}")))?
+            .to_luma8();
+        let (w, h) = (grey.width() as usize, grey.height() as usize);
+        self.detect_gray(w, h, grey.as_raw())
+    }
+}
+
+/// Detects tags in many image files in parallel (rayon, one detector per worker), results in
+/// the order of `paths`.
+///
+/// # Errors
+/// The first file that cannot be read, or bad settings.
+pub fn detect_files<P: AsRef<Path> + Sync>(
+    paths: &[P],
+    config: &DetectorConfig,
+) -> Result<Vec<Vec<TagDetection>>> {
+    use rayon::prelude::*;
+    config.validate()?;
+    paths
+        .par_iter()
+        .map_init(
+            || TagDetector::new(*config),
+            |det, p| match det {
+                Ok(d) => d.detect_file(p.as_ref()),
+                Err(e) => Err(Error::Config(e.to_string())),
+            },
+        )
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn family_names_parse() {
+        assert_eq!(TagFamily::parse("tag36h11").ok(), Some(TagFamily::Tag36h11));
+        assert_eq!(
+            TagFamily::parse("TAGSTANDARD41H12").ok(),
+            Some(TagFamily::TagStandard41h12)
+        );
+        let e = TagFamily::parse("tag99").expect_err("unknown");
+        assert!(e.to_string().contains("tag36h11"), "{e}");
+    }
+
+    #[test]
+    fn bad_settings_are_refused() {
+        let c = DetectorConfig {
+            decimate: 0.5,
+            ..DetectorConfig::default()
+        };
+        assert!(TagDetector::new(c).is_err());
+        let c = DetectorConfig {
+            max_hamming: 4,
+            ..DetectorConfig::default()
+        };
+        assert!(c.validate().is_err());
+        let mut d = TagDetector::new(DetectorConfig::default()).expect("detector");
+        assert!(d.detect_gray(10, 10, &[0u8; 99]).is_err());
+    }
+
+    #[test]
+    fn blank_image_has_no_detection() {
+        let mut d = TagDetector::new(DetectorConfig::default()).expect("detector");
+        let found = d
+            .detect_gray(64, 48, &vec![128u8; 64 * 48])
+            .expect("detect");
+        assert!(found.is_empty());
+    }
+
+    #[test]
+    fn unreadable_file_names_the_file() {
+        let mut d = TagDetector::new(DetectorConfig::default()).expect("detector");
+        let e = d
+            .detect_file(Path::new("/nonexistent/x.png"))
+            .expect_err("missing");
+        assert!(e.to_string().contains("/nonexistent/x.png"), "{e}");
+    }
+}
