@@ -13,6 +13,11 @@
 //! corners sub-pixel on sharp images; the AprilTag library's own test data was produced with
 //! it off), `sigma` (Gaussian blur before quad detection, default 0), `max_hamming` (bits
 //! corrected, default 1; 2 or more raises false positives on tag36h11 noticeably).
+//!
+//! JPEG decoding ([`GreyDecoder`]): the `image` crate by default; `apriltag` uses the AprilTag
+//! library's own baseline decoder (`pjpeg`, compiled into `apriltag-sys`), the one its test
+//! data was made with. The two differ by about 0.7 grey levels per pixel on the library's
+//! test photos, enough to lose one grazing tag of 47 (see docs/ARCHITECTURE.md, figure 4).
 
 use std::path::Path;
 
@@ -100,6 +105,89 @@ impl TagFamily {
     }
 }
 
+/// How image files are turned into grey pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum GreyDecoder {
+    /// The `image` crate (PNG, JPEG), luma conversion.
+    #[default]
+    ImageCrate,
+    /// JPEG through the AprilTag library's baseline decoder; other formats through the
+    /// `image` crate.
+    AprilTag,
+}
+
+/// Decodes a JPEG with the AprilTag library's `pjpeg` baseline decoder into grey pixels.
+fn decode_jpeg_apriltag(path: &Path) -> Result<(usize, usize, Vec<u8>)> {
+    use std::os::raw::{c_char, c_int, c_void};
+    extern "C" {
+        // Declared in the bundled common/pjpeg.h and compiled into apriltag-sys's static
+        // library, but not in its pre-generated bindings.
+        fn pjpeg_create_from_file(
+            path: *const c_char,
+            flags: u32,
+            error: *mut c_int,
+        ) -> *mut c_void;
+        fn pjpeg_to_u8_baseline(pj: *mut c_void) -> *mut apriltag_sys::image_u8_t;
+        fn pjpeg_destroy(pj: *mut c_void);
+    }
+    let bad = |m: String| Error::invalid(path, m);
+    let c_path = std::ffi::CString::new(path.as_os_str().as_encoded_bytes())
+        .map_err(|_| bad("path contains a NUL byte".into()))?;
+    if !path.is_file() {
+        return Err(bad("no such image file".into()));
+    }
+    // SAFETY: c_path is a valid NUL-terminated string for the call; a non-null pjpeg is
+    // decoded once and destroyed once; the image is read within width/height/stride and then
+    // destroyed.
+    unsafe {
+        let mut err: c_int = 0;
+        let pj = pjpeg_create_from_file(c_path.as_ptr(), 0, &mut err);
+        if pj.is_null() || err != 0 {
+            if !pj.is_null() {
+                pjpeg_destroy(pj);
+            }
+            return Err(bad(format!(
+                "AprilTag JPEG decoder failed (pjpeg error {err})"
+            )));
+        }
+        let im = pjpeg_to_u8_baseline(pj);
+        pjpeg_destroy(pj);
+        if im.is_null() {
+            return Err(bad("AprilTag JPEG decoder produced no image".into()));
+        }
+        let (w, h, stride) = (
+            (*im).width as usize,
+            (*im).height as usize,
+            (*im).stride as usize,
+        );
+        let mut pixels = Vec::with_capacity(w * h);
+        for y in 0..h {
+            pixels.extend_from_slice(std::slice::from_raw_parts((*im).buf.add(y * stride), w));
+        }
+        apriltag_sys::image_u8_destroy(im);
+        Ok((w, h, pixels))
+    }
+}
+
+/// Loads an image file as 8-bit grey `(width, height, pixels)`.
+///
+/// # Errors
+/// [`Error::Invalid`] naming the file.
+pub fn load_grey(path: &Path, decoder: GreyDecoder) -> Result<(usize, usize, Vec<u8>)> {
+    let is_jpeg = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("jpg") || e.eq_ignore_ascii_case("jpeg"));
+    if decoder == GreyDecoder::AprilTag && is_jpeg {
+        return decode_jpeg_apriltag(path);
+    }
+    let grey = image::open(path)
+        .map_err(|e| Error::invalid(path, format!("cannot decode image: {e}")))?
+        .to_luma8();
+    let (w, h) = (grey.width() as usize, grey.height() as usize);
+    Ok((w, h, grey.into_raw()))
+}
+
 /// Detector settings (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DetectorConfig {
@@ -115,6 +203,8 @@ pub struct DetectorConfig {
     pub max_hamming: usize,
     /// Detector threads per image (1: images are processed in parallel instead).
     pub threads: u8,
+    /// Image file decoding.
+    pub decoder: GreyDecoder,
 }
 
 impl Default for DetectorConfig {
@@ -126,6 +216,7 @@ impl Default for DetectorConfig {
             sigma: 0.0,
             max_hamming: 1,
             threads: 1,
+            decoder: GreyDecoder::ImageCrate,
         }
     }
 }
@@ -254,16 +345,14 @@ impl TagDetector {
         Ok(out)
     }
 
-    /// Loads an image file (PNG or JPEG, converted to grey) and detects tags in it.
+    /// Loads an image file (PNG or JPEG, converted to grey, decoded as `config.decoder`
+    /// says) and detects tags in it.
     ///
     /// # Errors
     /// [`Error::Invalid`] naming the file when it cannot be read or decoded.
     pub fn detect_file(&mut self, path: &Path) -> Result<Vec<TagDetection>> {
-        let grey = image::open(path)
-            .map_err(|e| Error::invalid(path, format!("cannot decode image: {e}")))?
-            .to_luma8();
-        let (w, h) = (grey.width() as usize, grey.height() as usize);
-        self.detect_gray(w, h, grey.as_raw())
+        let (w, h, pixels) = load_grey(path, self.config.decoder)?;
+        self.detect_gray(w, h, &pixels)
     }
 }
 
@@ -337,5 +426,13 @@ mod tests {
             .detect_file(Path::new("/nonexistent/x.png"))
             .expect_err("missing");
         assert!(e.to_string().contains("/nonexistent/x.png"), "{e}");
+        let e =
+            load_grey(Path::new("/nonexistent/x.jpg"), GreyDecoder::AprilTag).expect_err("missing");
+        assert!(e.to_string().contains("/nonexistent/x.jpg"), "{e}");
+        let dir = tempfile::tempdir().expect("tmp");
+        let p = dir.path().join("broken.jpg");
+        std::fs::write(&p, b"not a jpeg").expect("write");
+        assert!(load_grey(&p, GreyDecoder::AprilTag).is_err());
+        assert!(load_grey(&p, GreyDecoder::ImageCrate).is_err());
     }
 }

@@ -20,7 +20,9 @@ use reloc_pdr_core::{Error, Result};
 
 use crate::colmap::{Camera, Reconstruction};
 
-pub use detect::{detect_files, DetectorConfig, TagDetection, TagDetector, TagFamily};
+pub use detect::{
+    detect_files, load_grey, DetectorConfig, GreyDecoder, TagDetection, TagDetector, TagFamily,
+};
 pub use frame::{
     estimate_gravity, estimate_scale, fit_world_from_model, gravity_error_deg, rotation_up_to_z,
     CornerResidual, GravityEstimate, GravitySource, ScaleEstimate, TagScale, WorldFit,
