@@ -3,4 +3,5 @@
 #![warn(clippy::unwrap_used)]
 
 pub mod colmap;
+pub mod covisibility;
 pub mod tags;
