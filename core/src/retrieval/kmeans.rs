@@ -141,7 +141,7 @@ const MAGIC: &[u8; 8] = b"RPVOCAB1";
 /// [`Error::Config`] for `dim == 0`, data not a multiple of `dim`, non-finite values, or
 /// fewer (distinct) descriptors than `k`.
 pub fn train_vocabulary(data: &[f32], dim: usize, config: &KMeansConfig) -> Result<Vocabulary> {
-    if dim == 0 || data.len() % dim != 0 {
+    if dim == 0 || !data.len().is_multiple_of(dim) {
         return Err(Error::Config(format!(
             "k-means: {} values are not rows of dimension {dim}",
             data.len()
@@ -180,7 +180,7 @@ pub fn train_vocabulary(data: &[f32], dim: usize, config: &KMeansConfig) -> Resu
     let mut d2: Vec<f32> = rows.par_iter().map(|r| dist2(r, rows[first])).collect();
     for c in 1..k {
         let total: f64 = d2.iter().map(|&v| v as f64).sum();
-        if !(total > 0.0) {
+        if total.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
             return Err(Error::Config(format!(
                 "k-means: only {c} distinct descriptors for k = {k}"
             )));

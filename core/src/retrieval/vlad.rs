@@ -28,7 +28,7 @@ pub fn l2_normalize(v: &mut [f32]) {
 /// [`Error::Config`] when the data are not rows of the vocabulary's dimension.
 pub fn vlad(vocab: &Vocabulary, descriptors: &[f32]) -> Result<Vec<f32>> {
     let dim = vocab.dim;
-    if dim == 0 || descriptors.len() % dim != 0 {
+    if dim == 0 || !descriptors.len().is_multiple_of(dim) {
         return Err(Error::Config(format!(
             "VLAD: {} values are not rows of the vocabulary's dimension {dim}",
             descriptors.len()

@@ -72,7 +72,7 @@ pub fn huber_location(values: &[f64]) -> (f64, f64) {
     let mut mu = median(&mut v);
     let mut dev: Vec<f64> = values.iter().map(|x| (x - mu).abs()).collect();
     let sigma = 1.4826 * median(&mut dev);
-    if !(sigma > 0.0) {
+    if sigma.is_nan() || sigma <= 0.0 {
         return (mu, 0.0);
     }
     let delta = 1.345 * sigma;

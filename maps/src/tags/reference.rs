@@ -98,7 +98,7 @@ pub fn read_tag_reference(path: &Path) -> Result<Vec<ReferenceTag>> {
             *value = parse_f64(fields[k + 1], path, line_no, names[k + 1])?;
         }
         let size = v[0];
-        if !(size > 0.0) {
+        if size.is_nan() || size <= 0.0 {
             return Err(Error::parse(
                 path,
                 line_no,
