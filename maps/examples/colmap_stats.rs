@@ -35,7 +35,7 @@ fn run() -> reloc_pdr_core::Result<()> {
         println!("  {} observations behind their camera", s.behind_camera);
     }
     if let Some(db) = args.next() {
-        let db = Database::open(&db)?;
+        let db = Database::open_read_only(&db)?;
         let geoms = db.all_two_view_geometries()?;
         let verified = geoms.iter().filter(|(_, g)| !g.inliers.is_empty()).count();
         let inliers: usize = geoms.iter().map(|(_, g)| g.inliers.len()).sum();

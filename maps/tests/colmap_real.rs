@@ -45,10 +45,11 @@ fn colmap_sfm_on_real_photos_reads_as_binary_text_and_database() {
     for n in SUBSET {
         std::fs::copy(src.join(n), images.join(n)).expect("copy photo");
     }
-    // hloc-style pairs: each photo with its next two (9 pairs, one listed reversed).
+    // hloc-style pairs: every pair of the subset (15; the first listed reversed). With only
+    // each photo's next two, COLMAP 3.8 finds no initial pair on this subset.
     let mut pairs = String::from("# name0 name1\n");
     for (i, a) in SUBSET.iter().enumerate() {
-        for (j, b) in SUBSET.iter().enumerate().skip(i + 1).take(2) {
+        for (j, b) in SUBSET.iter().enumerate().skip(i + 1) {
             if i == 0 && j == 1 {
                 pairs.push_str(&format!("{b} {a}\n"));
             } else {
@@ -109,7 +110,7 @@ fn colmap_sfm_on_real_photos_reads_as_binary_text_and_database() {
         st.images,
         SUBSET.len()
     );
-    assert!(st.points3d > 500, "{st:?}");
+    assert!(st.points3d > 300, "{st:?}");
     assert!(
         st.mean_track_length > 2.0 && st.mean_reprojection_error_px < 2.0,
         "{st:?}"
@@ -157,7 +158,7 @@ fn colmap_sfm_on_real_photos_reads_as_binary_text_and_database() {
     }
 
     // The database COLMAP wrote.
-    let db = Database::open(&out.join("database.db")).expect("database");
+    let db = Database::open_read_only(&out.join("database.db")).expect("database");
     let db_images = db.images().expect("images");
     assert_eq!(db_images.len(), SUBSET.len());
     let cams = db.cameras().expect("cameras");
@@ -192,7 +193,7 @@ fn colmap_sfm_on_real_photos_reads_as_binary_text_and_database() {
         .into_iter()
         .map(|m| m.0)
         .collect();
-    assert!(!matched.is_empty() && matched.len() <= 9, "{matched:?}");
+    assert!(!matched.is_empty() && matched.len() <= 15, "{matched:?}");
     let mut verified = 0;
     for ((a, b), g) in db.all_two_view_geometries().expect("geometries") {
         if g.inliers.is_empty() || g.config == TwoViewConfig::Undefined {

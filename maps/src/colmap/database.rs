@@ -249,14 +249,21 @@ impl Database {
 
     /// Opens an existing database (read-write) and checks it has COLMAP's tables.
     pub fn open(path: &Path) -> Result<Self> {
+        Self::open_with(path, OpenFlags::SQLITE_OPEN_READ_WRITE)
+    }
+
+    /// Opens an existing database read-only (a user's COLMAP work is never modified) and
+    /// checks it has COLMAP's tables.
+    pub fn open_read_only(path: &Path) -> Result<Self> {
+        Self::open_with(path, OpenFlags::SQLITE_OPEN_READ_ONLY)
+    }
+
+    fn open_with(path: &Path, mode: OpenFlags) -> Result<Self> {
         if !path.is_file() {
             return Err(Error::invalid(path, "COLMAP database does not exist"));
         }
-        let conn = Connection::open_with_flags(
-            path,
-            OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
-        )
-        .map_err(|e| Error::invalid(path, format!("cannot open SQLite file: {e}")))?;
+        let conn = Connection::open_with_flags(path, mode | OpenFlags::SQLITE_OPEN_NO_MUTEX)
+            .map_err(|e| Error::invalid(path, format!("cannot open SQLite file: {e}")))?;
         let db = Self {
             conn,
             path: path.to_owned(),
