@@ -45,16 +45,13 @@ fn colmap_sfm_on_real_photos_reads_as_binary_text_and_database() {
     for n in SUBSET {
         std::fs::copy(src.join(n), images.join(n)).expect("copy photo");
     }
-    // hloc-style pairs: every pair of the subset (15; the first listed reversed). With only
-    // each photo's next two, COLMAP 3.8 finds no initial pair on this subset.
-    let mut pairs = String::from("# name0 name1\n");
+    // hloc-style pairs: every pair of the subset (15). With only each photo's next two, COLMAP
+    // 3.8 finds no initial pair on this subset. (The swap convention of pairs given as
+    // (id2, id1) is tested on synthetic databases in colmap_database.rs.)
+    let mut pairs = String::new();
     for (i, a) in SUBSET.iter().enumerate() {
-        for (j, b) in SUBSET.iter().enumerate().skip(i + 1) {
-            if i == 0 && j == 1 {
-                pairs.push_str(&format!("{b} {a}\n"));
-            } else {
-                pairs.push_str(&format!("{a} {b}\n"));
-            }
+        for b in SUBSET.iter().skip(i + 1) {
+            pairs.push_str(&format!("{a} {b}\n"));
         }
     }
     let pairs_path = tmp.path().join("pairs.txt");
