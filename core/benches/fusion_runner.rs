@@ -35,8 +35,7 @@ fn main() {
             let fix_steps: std::collections::HashSet<usize> = (0..steps)
                 .filter(|j| j % SyntheticConfig::default().fix_every == 0)
                 .collect();
-            let out = run(stream.steps, &stream.fixes, &config, &[method], false)
-                .expect("fusion");
+            let out = run(stream.steps, &stream.fixes, &config, &[method], false).expect("fusion");
             let m = &out.methods[0];
             // The last 10% of the walk: history between 0.9 n and n.
             let from = steps * 9 / 10;
@@ -85,8 +84,8 @@ fn main() {
             let first = b.div_ceil(every) * every;
             let mut times = Vec::new();
             for _ in 0..20 {
-                let out = run(stream.steps.clone(), &fixes, &config, &[method], false)
-                    .expect("fusion");
+                let out =
+                    run(stream.steps.clone(), &fixes, &config, &[method], false).expect("fusion");
                 let m = &out.methods[0];
                 // A fix is attached when the next step arrives: its update is step first + 1
                 // or first.

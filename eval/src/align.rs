@@ -234,6 +234,8 @@ mod tests {
         assert!((a.yaw_deg() - 90.0).abs() < 1e-9);
         // The estimate at t = 60 (x = 60) lands on the reference start.
         assert!((a.apply(&Vector3::new(60.0, 0.0, 0.0))).norm() < 1e-9);
-        assert!((a.apply(&Vector3::new(70.0, 0.0, 0.0)) - Vector3::new(0.0, 10.0, 0.0)).norm() < 1e-9);
+        assert!(
+            (a.apply(&Vector3::new(70.0, 0.0, 0.0)) - Vector3::new(0.0, 10.0, 0.0)).norm() < 1e-9
+        );
     }
 }

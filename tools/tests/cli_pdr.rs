@@ -186,11 +186,11 @@ fn humolire_walk_runs_and_calibration_reproduces_the_known_length() {
         "--out-config",
         s(&cfg),
     ]));
+    // The similarity fit (the default of `calibrate`): K from the scale of a robust similarity
+    // between PDR and the markers; larger than the length fit where the route turns between
+    // markers.
     println!("{stdout}");
-    let fitted = PdrConfig::load(&cfg).unwrap();
-    // The shipped default K is the one fitted on this walk by the similarity scale.
-    assert!((fitted.step_length.k - PdrConfig::default().step_length.k).abs() < 1e-4);
-    // The length fit makes PDR as long as the marker polyline, which cuts the corners.
+    let similarity = PdrConfig::load(&cfg).unwrap().step_length.k;
     let stdout = ok(&reloc_pdr(&[
         "calibrate",
         "--imu",
@@ -203,6 +203,10 @@ fn humolire_walk_runs_and_calibration_reproduces_the_known_length() {
         "length",
     ]));
     println!("{stdout}");
+    let fitted = PdrConfig::load(&cfg).unwrap();
+    // The shipped default K is still the length fit on this walk.
+    assert!((fitted.step_length.k - PdrConfig::default().step_length.k).abs() < 1e-4);
+    assert!(similarity > fitted.step_length.k, "{similarity}");
     let (out, tum) = (dir.path().join("traj.csv"), dir.path().join("traj.tum"));
     let output = reloc_pdr(&[
         "run",

@@ -85,7 +85,8 @@ pub struct FusionConfig {
     /// Frame start: the map frame is settled once this many fixes agree on it (before that it
     /// is re-fitted, and the graph rebuilt, at every new fix).
     pub frame_fixes: usize,
-    /// Frame start: settle with the best fit after this many fixes even without agreement.
+    /// Frame start: after this many fixes, two agreeing fixes settle the frame (after four times
+    /// this many, the best fit does).
     pub frame_max_fixes: usize,
     /// Frame start: a fix's yaw supports a rotation within this angle, radians.
     pub frame_yaw_tolerance_rad: f64,

@@ -4,7 +4,7 @@
 //! Candidate rotations come from every fix's walking direction (`yaw - psi_k`) and from every
 //! pair of fixes PDR carried at least `frame_min_pair_m` apart (direction of the fix
 //! displacement minus direction of the PDR displacement). Each candidate is scored by its
-//! support: the fixes whose position fits (after the median offset, within
+//! support: the fixes whose position fits (the offset most fixes agree with, within
 //! `gate_sigmas * sigma + frame_drift_fraction * distance from the centroid`) plus the yaws
 //! within `frame_yaw_tolerance_rad`; the best (then the smallest summed residual) wins. The
 //! rotation is then refined as the inverse-variance circular mean of the supporting yaw and pair
@@ -50,18 +50,6 @@ impl FrameFit {
             c * q[0] - s * q[1] + self.translation[0],
             s * q[0] + c * q[1] + self.translation[1],
         ]
-    }
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n == 0 {
-        0.0
-    } else if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
     }
 }
 
@@ -147,16 +135,34 @@ pub fn fit_frame(config: &FusionConfig, steps: &[Step], fixes: &[NodeFix]) -> Op
                 [f.fix.x - r[0], f.fix.y - r[1]]
             })
             .collect();
-        let t = [
-            median(offsets.iter().map(|o| o[0]).collect()),
-            median(offsets.iter().map(|o| o[1]).collect()),
-        ];
-        let mut inliers = Vec::with_capacity(fixes.len());
-        let mut residual = 0.0;
-        for (i, o) in offsets.iter().enumerate() {
-            let r = (o[0] - t[0]).hypot(o[1] - t[1]);
-            inliers.push(r <= tolerance[i]);
-            residual += r.min(tolerance[i]);
+        // Each fix's offset is a hypothesis; the one most fixes agree with wins (a consensus,
+        // not a median: a run of wrong fixes after a good one must not outvote it).
+        let mut best: Option<(usize, f64, Vec<bool>)> = None;
+        for h in &offsets {
+            let mut inliers = Vec::with_capacity(fixes.len());
+            let mut residual = 0.0;
+            for (i, o) in offsets.iter().enumerate() {
+                let r = (o[0] - h[0]).hypot(o[1] - h[1]);
+                inliers.push(r <= tolerance[i]);
+                residual += r.min(tolerance[i]);
+            }
+            let count = inliers.iter().filter(|b| **b).count();
+            let better = match &best {
+                None => true,
+                Some((c, r, _)) => count > *c || (count == *c && residual < *r),
+            };
+            if better {
+                best = Some((count, residual, inliers));
+            }
+        }
+        let (_, residual, inliers) = best.unwrap_or((0, 0.0, vec![false; offsets.len()]));
+        let n_in = inliers.iter().filter(|b| **b).count().max(1) as f64;
+        let mut t = [0.0; 2];
+        for (o, ok) in offsets.iter().zip(&inliers) {
+            if *ok {
+                t[0] += o[0] / n_in;
+                t[1] += o[1] / n_in;
+            }
         }
         let yaws = yaw_theta
             .iter()

@@ -273,8 +273,12 @@ impl MethodRunner {
             // frame (if any) and wait for more.
             return self.rebuild();
         }
+        // Settled once `frame_fixes` agree; after `frame_max_fixes` two agreeing are enough;
+        // after four times that many, whatever fits best (bounds the rebuilds).
+        let n_start = self.start_fixes.len();
         self.settled = agreeing >= self.config.frame_fixes
-            || self.start_fixes.len() >= self.config.frame_max_fixes;
+            || (n_start >= self.config.frame_max_fixes && agreeing >= 2.min(n_start))
+            || n_start >= 4 * self.config.frame_max_fixes;
         self.frame = Some(fit);
         self.rebuild()?;
         if self.settled {
@@ -462,7 +466,8 @@ impl MethodRunner {
         let mut p_newest = None;
         for f in fixes {
             let Some((p, cov)) = self.position_and_marginal(f.node) else {
-                admitted.push(*f);
+                // No marginal (cannot happen after the update above): keep it as a candidate.
+                self.candidates.push(*f);
                 continue;
             };
             p_newest = Some(cov);

@@ -159,6 +159,8 @@ pub struct ChainSmoother<const D: usize, U, B> {
     changed_low: usize,
     /// Information matrix of the newest state from its last elimination (its marginal).
     root_info: SMatrix<f64, D, D>,
+    /// The state `root_info` belongs to (usize::MAX before any elimination).
+    root_node: usize,
 }
 
 fn graph_error(message: String) -> Error {
@@ -179,6 +181,7 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
             dirty: 0,
             changed_low: 0,
             root_info: SMatrix::zeros(),
+            root_node: usize::MAX,
         })
     }
 
@@ -288,11 +291,13 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
             + self.unaries.capacity() * std::mem::size_of::<UnaryEntry<U>>()
     }
 
-    /// Marginal covariance of the newest state (the inverse of its information after the last
-    /// elimination: the root of the Bayes tree holds it at no extra cost). None when factors
-    /// were added since the last [`ChainSmoother::update`] or the information is singular.
+    /// Marginal covariance of the newest state (the inverse of its information after its last
+    /// elimination: the root of the Bayes tree holds it at no extra cost; weights and
+    /// linearisation are those of that elimination). None when the newest state was not
+    /// eliminated yet (no [`ChainSmoother::update`] since it was pushed) or the information is
+    /// singular.
     pub fn newest_covariance(&self) -> Option<SMatrix<f64, D, D>> {
-        if self.nodes.is_empty() || self.dirty < self.nodes.len() {
+        if self.nodes.is_empty() || self.root_node != self.nodes.len() - 1 {
             return None;
         }
         self.root_info.cholesky().map(|c| c.inverse())
@@ -395,6 +400,7 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
                 ))
             })?;
             self.root_info = h;
+            self.root_node = k;
             let node = &mut self.nodes[k];
             node.cond_d = chol.solve(&g);
             node.cond_g = SMatrix::zeros();

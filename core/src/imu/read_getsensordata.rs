@@ -253,16 +253,16 @@ mod tests {
         let raw = read(&p).unwrap();
         assert_eq!(raw.acc.len(), others.len());
         assert_eq!(raw.gyro.unwrap().len(), others.len());
-        let (_d, p) = write("ACCE;0;0;0;0;9.8;3\n\n\nWIFI;1;1;x;y;1;2\nACCE;0.02;0.02;0;zz;9.8;3\n");
+        let (_d, p) =
+            write("ACCE;0;0;0;0;9.8;3\n\n\nWIFI;1;1;x;y;1;2\nACCE;0.02;0.02;0;zz;9.8;3\n");
         let e = read(&p).unwrap_err().to_string();
         assert!(e.contains("log.txt:5") && e.contains("Acc_Y"), "{e}");
     }
 
     #[test]
     fn millisecond_timestamps_are_refused() {
-        let (_d, p) = write(
-            "ACCE;1000;1000;0;0;9.8;3\nACCE;1020;1020;0;0;9.8;3\nACCE;1040;1040;0;0;9.8;3\n",
-        );
+        let (_d, p) =
+            write("ACCE;1000;1000;0;0;9.8;3\nACCE;1020;1020;0;0;9.8;3\nACCE;1040;1040;0;0;9.8;3\n");
         let e = read(&p).unwrap_err().to_string();
         assert!(e.contains("milliseconds") && e.contains("log.txt"), "{e}");
     }

@@ -36,7 +36,9 @@ use std::collections::VecDeque;
 use nalgebra::{UnitQuaternion, Vector3};
 
 pub use config::{AttitudeConfig, PdrConfig, StepDetectionConfig, StepLengthConfig};
-pub use step_length::{calibrate_k, calibrate_k_similarity, KCalibration, KSimilarity, PathSegment};
+pub use step_length::{
+    calibrate_k, calibrate_k_similarity, KCalibration, KSimilarity, PathSegment,
+};
 
 use crate::imu::{ImuRecording, ImuSample};
 use crate::trajectory::Step;
