@@ -8,6 +8,7 @@ use std::process::Command;
 
 use reloc_pdr_core::fusion::factor_log::write_factor_log;
 use reloc_pdr_core::fusion::observations::write_observations;
+use reloc_pdr_core::fusion::smoother::NewFactorWeight;
 use reloc_pdr_core::fusion::synthetic::{generate, SyntheticConfig};
 use reloc_pdr_core::fusion::Fix;
 use reloc_pdr_core::fusion::{run, FusionConfig, Method};
@@ -28,7 +29,12 @@ fn repo_root() -> PathBuf {
 }
 
 /// A factor log of the paper model on a synthetic stream, and the engine's smoothed estimate.
-fn synthetic_log(dir: &Path, steps: usize, outliers: f64) -> (PathBuf, Vec<[f64; 2]>) {
+fn synthetic_log(
+    dir: &Path,
+    steps: usize,
+    outliers: f64,
+    config: &FusionConfig,
+) -> (PathBuf, Vec<[f64; 2]>) {
     let stream = generate(&SyntheticConfig {
         steps,
         outlier_fraction: outliers,
@@ -36,14 +42,7 @@ fn synthetic_log(dir: &Path, steps: usize, outliers: f64) -> (PathBuf, Vec<[f64;
         ..SyntheticConfig::default()
     })
     .unwrap();
-    let out = run(
-        stream.steps,
-        &stream.fixes,
-        &FusionConfig::default(),
-        &[Method::Paper],
-        true,
-    )
-    .unwrap();
+    let out = run(stream.steps, &stream.fixes, config, &[Method::Paper], true).unwrap();
     let path = dir.join("factors.csv");
     write_factor_log(&path, out.factor_log.as_ref().unwrap()).unwrap();
     let est = out.methods[0].smoothed.iter().map(|s| [s.x, s.y]).collect();
@@ -75,7 +74,7 @@ fn max_gap(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
 #[test]
 fn fuse_replays_a_log_and_prints_timing_json() {
     let dir = tempfile::tempdir().unwrap();
-    let (log, engine) = synthetic_log(dir.path(), 900, 0.3);
+    let (log, engine) = synthetic_log(dir.path(), 900, 0.3, &FusionConfig::default());
     let out = dir.path().join("est.csv");
     let o = bin()
         .args(["fuse", "--factor-log"])
@@ -98,8 +97,11 @@ fn fuse_replays_a_log_and_prints_timing_json() {
         assert!(stats[key].is_number(), "missing {key}: {stats}");
     }
     assert_eq!(stats["n_vars"], 900);
-    // The first fix (just after step 0) is attached when step 1 arrives: 899 updates.
-    assert_eq!(stats["n_updates"], 899);
+    // One update per step from step 1 on (the first fix is attached when step 1 arrives), plus
+    // one per step whose fixes passed the innovation gate (the gate reads the marginal after the
+    // step's own update): between 899 and 899 + 300 updates.
+    let updates = stats["n_updates"].as_u64().unwrap();
+    assert!((899..=1199).contains(&updates), "{updates} updates");
     let est = read_estimates(&out);
     assert!(max_gap(&est, &engine) < 1e-3);
 }
@@ -156,12 +158,24 @@ fn gtsam_isam2_agrees_within_a_millimetre() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
+    // GTSAM weighs a new robust factor at the current estimate: both sides use that rule here
+    // (`new_factor_weight = at_estimate`; the default of `run` and `fuse` is `least_squares`).
+    let mut config = FusionConfig::default();
+    config.smoother.new_factor_weight = NewFactorWeight::AtEstimate;
+    let toml = dir.path().join("at_estimate.toml");
+    std::fs::write(
+        &toml,
+        "[fusion.smoother]\nnew_factor_weight = \"at_estimate\"\n",
+    )
+    .unwrap();
     for (steps, outliers) in [(600, 0.0), (600, 0.3), (3000, 0.1)] {
-        let (log, _) = synthetic_log(dir.path(), steps, outliers);
+        let (log, _) = synthetic_log(dir.path(), steps, outliers, &config);
         let ours = dir.path().join("ours.csv");
         let theirs = dir.path().join("gtsam.csv");
         let o = bin()
-            .args(["fuse", "--factor-log"])
+            .args(["fuse", "--config"])
+            .arg(&toml)
+            .arg("--factor-log")
             .arg(&log)
             .arg("--out")
             .arg(&ours)
