@@ -282,7 +282,10 @@ mod tests {
     fn one_wrong_yaw_or_position_does_not_decide_it() {
         let cfg = FusionConfig::default();
         let (steps, mut fixes, theta) = scene();
-        fixes[0].fix.camera_yaw = fixes[0].fix.camera_yaw.map(|y| y + 1.5708);
+        fixes[0].fix.camera_yaw = fixes[0]
+            .fix
+            .camera_yaw
+            .map(|y| y + std::f64::consts::FRAC_PI_2);
         // Even with two fixes only, the pair direction outvotes the wrong yaw.
         let f2 = fit_frame(&cfg, &steps, &fixes[..2]).unwrap();
         assert!((f2.theta - theta).abs() < 1e-9, "{f2:?}");

@@ -736,7 +736,7 @@ impl MethodRunner {
 fn mahalanobis2(r: [f64; 2], c: [[f64; 2]; 2], s2: f64) -> f64 {
     let (a, b, d) = (c[0][0] + s2, 0.5 * (c[0][1] + c[1][0]), c[1][1] + s2);
     let det = a * d - b * b;
-    if !(det > 0.0) {
+    if det.is_nan() || det <= 0.0 {
         return f64::INFINITY;
     }
     (d * r[0] * r[0] - 2.0 * b * r[0] * r[1] + a * r[1] * r[1]) / det
