@@ -273,8 +273,12 @@ impl MethodRunner {
             // frame (if any) and wait for more.
             return self.rebuild();
         }
+        // Settled once `frame_fixes` agree; after `frame_max_fixes` two agreeing are enough;
+        // after four times that many, whatever fits best (bounds the rebuilds).
+        let n_start = self.start_fixes.len();
         self.settled = agreeing >= self.config.frame_fixes
-            || self.start_fixes.len() >= self.config.frame_max_fixes;
+            || (n_start >= self.config.frame_max_fixes && agreeing >= 2.min(n_start))
+            || n_start >= 4 * self.config.frame_max_fixes;
         self.frame = Some(fit);
         self.rebuild()?;
         if self.settled {
@@ -462,7 +466,8 @@ impl MethodRunner {
         let mut p_newest = None;
         for f in fixes {
             let Some((p, cov)) = self.position_and_marginal(f.node) else {
-                admitted.push(*f);
+                // No marginal (cannot happen after the update above): keep it as a candidate.
+                self.candidates.push(*f);
                 continue;
             };
             p_newest = Some(cov);
@@ -731,7 +736,7 @@ impl MethodRunner {
 fn mahalanobis2(r: [f64; 2], c: [[f64; 2]; 2], s2: f64) -> f64 {
     let (a, b, d) = (c[0][0] + s2, 0.5 * (c[0][1] + c[1][0]), c[1][1] + s2);
     let det = a * d - b * b;
-    if !(det > 0.0) {
+    if det.is_nan() || det <= 0.0 {
         return f64::INFINITY;
     }
     (d * r[0] * r[0] - 2.0 * b * r[0] * r[1] + a * r[1] * r[1]) / det
