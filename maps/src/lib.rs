@@ -3,3 +3,4 @@
 #![warn(clippy::unwrap_used)]
 
 pub mod colmap;
+pub mod store;
