@@ -1,0 +1,125 @@
+//! The map's world frame from AprilTags (through [`crate::tags`]): scale from `--tag-size`
+//! (z up from gravity), or the marker frame of a surveyed tag file (`--tags`).
+
+use std::collections::BTreeMap;
+
+use nalgebra::{Point3, Vector3};
+
+use reloc_pdr_core::geometry::Similarity;
+use reloc_pdr_core::Result;
+
+use super::{BuildConfig, FrameSource};
+use crate::colmap::Reconstruction;
+use crate::store::TagRecord;
+use crate::tags::{
+    detect_files, estimate_tag_frame, gravity_error_deg, read_tag_reference,
+    views_from_detections, DetectorConfig, TagFamily, TagFrameConfig, TagScaleInput,
+};
+
+/// The frame a build ends up with.
+#[derive(Debug, Clone)]
+pub struct WorldFrame {
+    /// `world_from_colmap`.
+    pub world_from_colmap: Similarity,
+    /// Whether the scale is metric.
+    pub scale_known: bool,
+    /// Angle between the gravity estimate and the surveyed frame's z, degrees (`--tags`).
+    pub gravity_error_deg: Option<f64>,
+    /// The tags, map frame.
+    pub tags: Vec<TagRecord>,
+    /// The tag module's full report (JSON), for the map's build record.
+    pub report: serde_json::Value,
+}
+
+/// What the frame stage needs, read before any heavy work so that bad input fails early.
+#[derive(Debug, Clone)]
+pub struct FrameInput {
+    scale: TagScaleInput,
+    family: TagFamily,
+}
+
+/// Reads and checks the frame inputs (the tag file, the family name).
+///
+/// # Errors
+/// A bad tag file (file, line, field) or an unknown family.
+pub fn prepare_frame(config: &BuildConfig) -> Result<Option<FrameInput>> {
+    Ok(match &config.frame {
+        FrameSource::Colmap => None,
+        FrameSource::TagSize { size, family } => Some(FrameInput {
+            scale: TagScaleInput::Size(*size),
+            family: TagFamily::parse(family)?,
+        }),
+        FrameSource::TagsFile { path, family } => Some(FrameInput {
+            scale: TagScaleInput::Reference(read_tag_reference(path)?),
+            family: TagFamily::parse(family)?,
+        }),
+    })
+}
+
+/// Detects the tags in every database image and derives the frame.
+///
+/// # Errors
+/// Unreadable images, no usable tag, a failed world fit.
+pub fn recover_frame(
+    config: &BuildConfig,
+    model: &Reconstruction,
+    input: Option<&FrameInput>,
+) -> Result<WorldFrame> {
+    let Some(input) = input else {
+        return Ok(WorldFrame {
+            world_from_colmap: Similarity::identity(),
+            scale_known: false,
+            gravity_error_deg: None,
+            tags: Vec::new(),
+            report: serde_json::Value::Null,
+        });
+    };
+    let ids: Vec<u32> = model.images.keys().copied().collect();
+    let paths: Vec<_> = model
+        .images
+        .values()
+        .map(|im| config.images_dir.join(&im.name))
+        .collect();
+    let detector = DetectorConfig {
+        family: input.family,
+        ..DetectorConfig::default()
+    };
+    let detections: BTreeMap<u32, _> = ids.into_iter().zip(detect_files(&paths, &detector)?).collect();
+    let views = views_from_detections(model, &detections, |cam, px| cam.pixel_to_normalized(px))?;
+    let cameras: Vec<_> = model.images.values().map(|im| im.cam_from_world).collect();
+    let report = estimate_tag_frame(&views, &cameras, &input.scale, &TagFrameConfig::default())?;
+    let wfc = Similarity::from_json(&report.world_from_colmap);
+    let gravity = report.world_fit.as_ref().map(|fit| {
+        let up = Vector3::from(report.gravity.up);
+        gravity_error_deg(&up, &Similarity::from_json(&fit.world_from_model))
+    });
+    let sizes: BTreeMap<u32, (f64, f64)> = report
+        .scale
+        .tags
+        .iter()
+        .map(|t| (t.id, (t.size_m, t.relative_residual)))
+        .collect();
+    let tags = report
+        .tags
+        .iter()
+        .filter_map(|t| {
+            let &(size, residual) = sizes.get(&t.id)?;
+            let c = |k: usize| wfc.apply_point(&Point3::from(t.corners[k]));
+            Some(TagRecord {
+                tag_id: t.id,
+                size,
+                corners: [c(0), c(1), c(2), c(3)],
+                views: t.views.len() as u32,
+                reprojection_rms_px: t.rms_px,
+                edge_residual: residual,
+            })
+        })
+        .collect();
+    Ok(WorldFrame {
+        world_from_colmap: wfc,
+        scale_known: true,
+        gravity_error_deg: gravity,
+        tags,
+        report: serde_json::to_value(&report).unwrap_or(serde_json::Value::Null),
+    })
+}
