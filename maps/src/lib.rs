@@ -2,5 +2,7 @@
 #![deny(missing_docs)]
 #![warn(clippy::unwrap_used)]
 
+pub mod build;
 pub mod colmap;
 pub mod store;
+pub mod tags;
