@@ -12,8 +12,8 @@ use super::{BuildConfig, FrameSource};
 use crate::colmap::Reconstruction;
 use crate::store::TagRecord;
 use crate::tags::{
-    detect_files, estimate_tag_frame, gravity_error_deg, read_tag_reference,
-    views_from_detections, DetectorConfig, TagFamily, TagFrameConfig, TagScaleInput,
+    detect_files, estimate_tag_frame, gravity_error_deg, read_tag_reference, views_from_detections,
+    DetectorConfig, TagFamily, TagFrameConfig, TagScaleInput,
 };
 
 /// The frame a build ends up with.
@@ -84,8 +84,11 @@ pub fn recover_frame(
         family: input.family,
         ..DetectorConfig::default()
     };
-    let detections: BTreeMap<u32, _> = ids.into_iter().zip(detect_files(&paths, &detector)?).collect();
-    let views = views_from_detections(model, &detections, |cam, px| cam.pixel_to_normalized(px))?;
+    let detections: BTreeMap<u32, _> = ids
+        .into_iter()
+        .zip(detect_files(&paths, &detector)?)
+        .collect();
+    let views = views_from_detections(model, &detections, crate::tags::unproject_undistorted)?;
     let cameras: Vec<_> = model.images.values().map(|im| im.cam_from_world).collect();
     let report = estimate_tag_frame(&views, &cameras, &input.scale, &TagFrameConfig::default())?;
     let wfc = Similarity::from_json(&report.world_from_colmap);

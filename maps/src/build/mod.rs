@@ -166,13 +166,14 @@ impl BuildConfig {
         if self.pairs.per_image == 0 {
             return Err(Error::Config("pairs per image must be at least 1".into()));
         }
-        if !(self.verify.max_epipolar_px > 0.0 && self.triangulation.max_reprojection_px > 0.0)
-        {
+        if !(self.verify.max_epipolar_px > 0.0 && self.triangulation.max_reprojection_px > 0.0) {
             return Err(Error::Config("pixel thresholds must be positive".into()));
         }
         if let Work::Merge(list) = &self.work {
             if list.is_empty() {
-                return Err(Error::Config("--merge needs at least one shard file".into()));
+                return Err(Error::Config(
+                    "--merge needs at least one shard file".into(),
+                ));
             }
         }
         Ok(())

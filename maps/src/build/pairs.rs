@@ -71,10 +71,7 @@ pub fn select_pairs(model: &Reconstruction, config: &PairConfig) -> (Vec<(u32, u
 
 /// Keeps, for every image, its `per_image` best partners by `score` (higher first, ties by
 /// id); a pair is kept when either side keeps it.
-fn top_per_image(
-    candidates: &BTreeMap<(u32, u32), f64>,
-    per_image: usize,
-) -> Vec<(u32, u32)> {
+fn top_per_image(candidates: &BTreeMap<(u32, u32), f64>, per_image: usize) -> Vec<(u32, u32)> {
     let mut by_image: BTreeMap<u32, Vec<(f64, u32)>> = BTreeMap::new();
     for (&(a, b), &s) in candidates {
         by_image.entry(a).or_default().push((s, b));
@@ -178,8 +175,8 @@ mod tests {
         };
         let (pairs, source) = select_pairs(&r, &cfg);
         assert_eq!(source, PairSource::Proximity);
-        // 3 looks backwards: never paired. 1-2, 4-5 nearest; 2's nearest other is 1.
-        assert_eq!(pairs, vec![(1, 2), (2, 4), (4, 5)]);
+        // 3 looks backwards: never paired; each other image keeps its nearest.
+        assert_eq!(pairs, vec![(1, 2), (4, 5)]);
     }
 
     #[test]

@@ -17,13 +17,11 @@ use super::shard::ShardSpec;
 use super::triangulate::{build_tracks, triangulate_tracks, TriangulationStats};
 use super::verify::verify_with_poses;
 use super::view::View;
-use super::{
-    BuildConfig, BuildReport, FeatureBackend, GlobalBackend, ProgressEvent, Stage, Work,
-};
-use crate::colmap::{read_model, Reconstruction};
+use super::{BuildConfig, BuildReport, FeatureBackend, GlobalBackend, ProgressEvent, Stage, Work};
+use crate::colmap::{read_text_model as read_model, Reconstruction};
 use crate::store::{
-    DescriptorType, ImageFeatures, ImageRecord, Map, MapMeta, MapWriter, MatchRecord,
-    PointRecord, StoreKind,
+    DescriptorType, ImageFeatures, ImageRecord, Map, MapMeta, MapWriter, MatchRecord, PointRecord,
+    StoreKind,
 };
 
 /// Largest number of missing image names listed in the error.
@@ -57,12 +55,22 @@ pub fn run(
         Work::Merge(shards) => {
             let t = Instant::now();
             let loaded = load_shards(shards, &model, features, progress)?;
-            report.seconds.push((Stage::LoadShards, t.elapsed().as_secs_f64()));
+            report
+                .seconds
+                .push((Stage::LoadShards, t.elapsed().as_secs_f64()));
             loaded
         }
         Work::OneShot => {
             let stored: BTreeSet<u32> = ids.iter().copied().collect();
-            extract_and_match(config, &model, &stored, &pairs, features, progress, &mut report)?
+            extract_and_match(
+                config,
+                &model,
+                &stored,
+                &pairs,
+                features,
+                progress,
+                &mut report,
+            )?
         }
         Work::Shard(spec) => {
             let owners = ShardSpec::owners(&ids, spec.count);
@@ -72,14 +80,25 @@ pub fn run(
                 .copied()
                 .filter(|(a, _)| owners.get(a) == Some(&spec.index))
                 .collect();
-            let (f, m) =
-                extract_and_match(config, &model, &stored, &mine, features, progress, &mut report)?;
-            let f: BTreeMap<u32, ImageFeatures> =
-                f.into_iter().filter(|(id, _)| stored.contains(id)).collect();
+            let (f, m) = extract_and_match(
+                config,
+                &model,
+                &stored,
+                &mine,
+                features,
+                progress,
+                &mut report,
+            )?;
+            let f: BTreeMap<u32, ImageFeatures> = f
+                .into_iter()
+                .filter(|(id, _)| stored.contains(id))
+                .collect();
             report.extracted_images = f.len();
             let t = Instant::now();
             write_shard(config, *spec, &model, features, &f, &m)?;
-            report.seconds.push((Stage::Store, t.elapsed().as_secs_f64()));
+            report
+                .seconds
+                .push((Stage::Store, t.elapsed().as_secs_f64()));
             report.total_seconds = t0.elapsed().as_secs_f64();
             return Ok(report);
         }
@@ -103,7 +122,10 @@ pub fn run(
 /// Every model image must be in the image folder, once.
 fn check_images(config: &BuildConfig, model: &Reconstruction) -> Result<()> {
     if model.images.is_empty() {
-        return Err(Error::invalid(&config.colmap_dir, "the COLMAP model has no images"));
+        return Err(Error::invalid(
+            &config.colmap_dir,
+            "the COLMAP model has no images",
+        ));
     }
     let mut seen: HashMap<&str, u32> = HashMap::new();
     for im in model.images.values() {
@@ -133,7 +155,11 @@ fn check_images(config: &BuildConfig, model: &Reconstruction) -> Result<()> {
                 missing.len(),
                 model.images.len(),
                 shown.join(", "),
-                if more > 0 { format!(" and {more} more") } else { String::new() }
+                if more > 0 {
+                    format!(" and {more} more")
+                } else {
+                    String::new()
+                }
             ),
         ));
     }
@@ -179,7 +205,9 @@ fn extract_and_match(
         })
         .collect::<Result<_>>()?;
     progress(ProgressEvent::Finish(Stage::Extract));
-    report.seconds.push((Stage::Extract, t.elapsed().as_secs_f64()));
+    report
+        .seconds
+        .push((Stage::Extract, t.elapsed().as_secs_f64()));
     report.extracted_images = extracted.len();
     let feats: BTreeMap<u32, ImageFeatures> = extracted.into_iter().collect();
 
@@ -216,7 +244,9 @@ fn extract_and_match(
         })
         .collect::<Result<_>>()?;
     progress(ProgressEvent::Finish(Stage::Match));
-    report.seconds.push((Stage::Match, t.elapsed().as_secs_f64()));
+    report
+        .seconds
+        .push((Stage::Match, t.elapsed().as_secs_f64()));
     report.putative_matches = matched.iter().map(|m| m.0).sum();
     let matches = matched.into_iter().filter_map(|m| m.1).collect();
     Ok((feats, matches))
@@ -282,7 +312,10 @@ fn load_shards(
     for path in paths {
         let shard = Map::open_for_model(path, &want)?;
         let StoreKind::Shard { index, count } = shard.meta().kind else {
-            return Err(Error::invalid(path, "not a shard file (built without --shard)"));
+            return Err(Error::invalid(
+                path,
+                "not a shard file (built without --shard)",
+            ));
         };
         if *total.get_or_insert(count) != count {
             return Err(Error::invalid(
@@ -293,7 +326,10 @@ fn load_shards(
         if let Some(prev) = seen.insert(index, path) {
             return Err(Error::invalid(
                 path,
-                format!("shard {index}/{count} given twice (also {})", prev.display()),
+                format!(
+                    "shard {index}/{count} given twice (also {})",
+                    prev.display()
+                ),
             ));
         }
         let names: BTreeMap<u32, String> = shard
@@ -338,7 +374,10 @@ fn load_shards(
 
 /// `cam_from_world` in the map frame from `cam_from_colmap`: with `world = s R c + t`,
 /// `x_cam (metric) = R_c Rᵀ (world − t) + s t_c`.
-fn pose_in_world(cam_from_colmap: &Isometry3<f64>, world_from_colmap: &Similarity) -> Isometry3<f64> {
+fn pose_in_world(
+    cam_from_colmap: &Isometry3<f64>,
+    world_from_colmap: &Similarity,
+) -> Isometry3<f64> {
     let r_wc = world_from_colmap.rotation3();
     let rot = cam_from_colmap.rotation * UnitQuaternion::from_rotation_matrix(&r_wc).inverse();
     let t = cam_from_colmap.translation.vector * world_from_colmap.scale
@@ -361,7 +400,10 @@ fn finish_map(
 ) -> Result<BuildReport> {
     // Triangulation (COLMAP frame).
     let t = Instant::now();
-    let counts: BTreeMap<u32, usize> = feats.iter().map(|(id, f)| (*id, f.keypoints.len())).collect();
+    let counts: BTreeMap<u32, usize> = feats
+        .iter()
+        .map(|(id, f)| (*id, f.keypoints.len()))
+        .collect();
     let (tracks, conflicts) = build_tracks(&counts, matches);
     progress(ProgressEvent::Start(Stage::Triangulate, 1));
     let view_of = |id: u32| view(model, id);
@@ -379,7 +421,9 @@ fn finish_map(
         points: points.len(),
         rejected: tracks.len() - points.len(),
     });
-    report.seconds.push((Stage::Triangulate, t.elapsed().as_secs_f64()));
+    report
+        .seconds
+        .push((Stage::Triangulate, t.elapsed().as_secs_f64()));
     info!(points = points.len(), tracks = tracks.len(), "triangulated");
 
     // World frame.
@@ -387,7 +431,9 @@ fn finish_map(
     progress(ProgressEvent::Start(Stage::Frame, 1));
     let frame: WorldFrame = recover_frame(config, model, frame_input)?;
     progress(ProgressEvent::Finish(Stage::Frame));
-    report.seconds.push((Stage::Frame, t.elapsed().as_secs_f64()));
+    report
+        .seconds
+        .push((Stage::Frame, t.elapsed().as_secs_f64()));
     report.scale = frame.scale_known.then_some(frame.world_from_colmap.scale);
     report.gravity_error_deg = frame.gravity_error_deg;
     report.tags = frame.tags.len();
@@ -407,7 +453,9 @@ fn finish_map(
         }
         None => None,
     };
-    report.seconds.push((Stage::Global, t.elapsed().as_secs_f64()));
+    report
+        .seconds
+        .push((Stage::Global, t.elapsed().as_secs_f64()));
 
     // Store.
     let t = Instant::now();
@@ -420,7 +468,7 @@ fn finish_map(
         feature_model: features.model(),
         descriptor_dim: dim,
         global_model: global_out.as_ref().map(|g| g.0.clone()),
-        world_from_colmap: wfc.clone(),
+        world_from_colmap: *wfc,
         scale_known: frame.scale_known,
         gravity_error_deg: frame.gravity_error_deg,
         build: serde_json::json!({
@@ -480,7 +528,9 @@ fn finish_map(
     }
     w.finish()?;
     progress(ProgressEvent::Finish(Stage::Store));
-    report.seconds.push((Stage::Store, t.elapsed().as_secs_f64()));
+    report
+        .seconds
+        .push((Stage::Store, t.elapsed().as_secs_f64()));
     report.total_seconds = t0.elapsed().as_secs_f64();
     Ok(report)
 }

@@ -166,14 +166,8 @@ fn refine(x: Point3<f64>, obs: &[(&View<'_>, Vector2<f64>)], iterations: usize) 
             let r = v.cam_from_world.rotation.to_rotation_matrix();
             let iz = 1.0 / pc.z;
             let res = Vector2::new(pc.x * iz - n.x, pc.y * iz - n.y);
-            let dproj = nalgebra::Matrix2x3::new(
-                iz,
-                0.0,
-                -pc.x * iz * iz,
-                0.0,
-                iz,
-                -pc.y * iz * iz,
-            );
+            let dproj =
+                nalgebra::Matrix2x3::new(iz, 0.0, -pc.x * iz * iz, 0.0, iz, -pc.y * iz * iz);
             let j = dproj * r.matrix();
             h += j.transpose() * j;
             g += j.transpose() * res;
@@ -193,10 +187,7 @@ fn refine(x: Point3<f64>, obs: &[(&View<'_>, Vector2<f64>)], iterations: usize) 
 
 /// Largest angle between the rays from the observing cameras to `x`, degrees.
 fn max_angle_deg(x: &Point3<f64>, views: &[&View<'_>]) -> f64 {
-    let rays: Vec<Vector3<f64>> = views
-        .iter()
-        .map(|v| (x - v.center()).normalize())
-        .collect();
+    let rays: Vec<Vector3<f64>> = views.iter().map(|v| (x - v.center()).normalize()).collect();
     let mut best: f64 = 0.0;
     for i in 0..rays.len() {
         for j in i + 1..rays.len() {

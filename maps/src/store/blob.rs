@@ -24,7 +24,7 @@ pub(crate) fn from_f32_as_f16(v: &[f32]) -> Vec<u8> {
 
 /// Unpacks `f32`s; `None` when the length is not a multiple of 4.
 pub(crate) fn to_f32(b: &[u8]) -> Option<Vec<f32>> {
-    (b.len() % 4 == 0).then(|| {
+    b.len().is_multiple_of(4).then(|| {
         b.chunks_exact(4)
             .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect()
@@ -33,7 +33,7 @@ pub(crate) fn to_f32(b: &[u8]) -> Option<Vec<f32>> {
 
 /// Unpacks `f64`s; `None` when the length is not a multiple of 8.
 pub(crate) fn to_f64(b: &[u8]) -> Option<Vec<f64>> {
-    (b.len() % 8 == 0).then(|| {
+    b.len().is_multiple_of(8).then(|| {
         b.chunks_exact(8)
             .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
             .collect()
@@ -42,7 +42,7 @@ pub(crate) fn to_f64(b: &[u8]) -> Option<Vec<f64>> {
 
 /// Unpacks `u32`s; `None` when the length is not a multiple of 4.
 pub(crate) fn to_u32(b: &[u8]) -> Option<Vec<u32>> {
-    (b.len() % 4 == 0).then(|| {
+    b.len().is_multiple_of(4).then(|| {
         b.chunks_exact(4)
             .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect()
@@ -51,7 +51,7 @@ pub(crate) fn to_u32(b: &[u8]) -> Option<Vec<u32>> {
 
 /// Unpacks half floats to `f32`; `None` when the length is odd.
 pub(crate) fn f16_to_f32_vec(b: &[u8]) -> Option<Vec<f32>> {
-    (b.len() % 2 == 0).then(|| {
+    b.len().is_multiple_of(2).then(|| {
         b.chunks_exact(2)
             .map(|c| f16_to_f32(u16::from_le_bytes([c[0], c[1]])))
             .collect()
