@@ -88,7 +88,7 @@ pub fn recover_frame(
         .into_iter()
         .zip(detect_files(&paths, &detector)?)
         .collect();
-    let views = views_from_detections(model, &detections, crate::tags::unproject_undistorted)?;
+    let views = views_from_detections(model, &detections, |cam, px| cam.pixel_to_normalized(px))?;
     let cameras: Vec<_> = model.images.values().map(|im| im.cam_from_world).collect();
     let report = estimate_tag_frame(&views, &cameras, &input.scale, &TagFrameConfig::default())?;
     let wfc = Similarity::from_json(&report.world_from_colmap);

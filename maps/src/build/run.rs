@@ -18,7 +18,7 @@ use super::triangulate::{build_tracks, triangulate_tracks, TriangulationStats};
 use super::verify::verify_with_poses;
 use super::view::View;
 use super::{BuildConfig, BuildReport, FeatureBackend, GlobalBackend, ProgressEvent, Stage, Work};
-use crate::colmap::{read_text_model as read_model, Reconstruction};
+use crate::colmap::{read_model, Reconstruction};
 use crate::store::{
     DescriptorType, ImageFeatures, ImageRecord, Map, MapMeta, MapWriter, MatchRecord, PointRecord,
     StoreKind,

@@ -16,18 +16,14 @@ pub struct View<'a> {
 impl View<'_> {
     /// Normalised image coordinates `(x/z, y/z)` of a pixel (distortion removed).
     pub fn normalized(&self, xy: [f32; 2]) -> Option<Vector2<f64>> {
-        crate::tags::unproject_undistorted(self.camera, [f64::from(xy[0]), f64::from(xy[1])])
+        self.camera
+            .pixel_to_normalized([f64::from(xy[0]), f64::from(xy[1])])
             .map(|[u, v]| Vector2::new(u, v))
     }
 
     /// Pixel of a world point, `None` behind the camera.
     pub fn project(&self, x_world: &Point3<f64>) -> Option<[f64; 2]> {
-        let p = self.cam_from_world * x_world;
-        if p.z <= 0.0 {
-            return None;
-        }
-        let (fx, fy, cx, cy) = self.camera.pinhole();
-        Some([fx * p.x / p.z + cx, fy * p.y / p.z + cy])
+        self.camera.project(&(self.cam_from_world * x_world))
     }
 
     /// Mean focal length, pixels (to turn normalised distances into pixels).
