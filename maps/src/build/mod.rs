@@ -18,6 +18,7 @@
 //! 5-8. Every stage is deterministic, so a merged build equals a one-shot build.
 
 pub mod frame;
+pub mod global;
 pub mod pairs;
 mod run;
 pub mod shard;
