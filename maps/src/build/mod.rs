@@ -17,6 +17,7 @@
 //! file; [`Work::Merge`] reads the shards instead of extracting and matching, then runs stages
 //! 5-8. Every stage is deterministic, so a merged build equals a one-shot build.
 
+pub mod features;
 pub mod frame;
 pub mod global;
 pub mod pairs;
@@ -41,7 +42,7 @@ pub use triangulate::{TriangulationConfig, TriangulationStats};
 pub use verify::VerifyConfig;
 
 /// Local features and matching, as the pipeline uses them (implemented over
-/// `reloc_pdr_core::features` by [`OrtFeatures`](crate::build::OrtFeatures) in tools, or by
+/// `reloc_pdr_core::features` by [`OrtFeatures`](features::OrtFeatures), or by
 /// anything else that extracts keypoints with descriptors).
 pub trait FeatureBackend: Sync {
     /// The model's identity, recorded in the map.
