@@ -30,6 +30,10 @@ enum Command {
     Fuse(cmd::fuse::Args),
     /// Generate a synthetic scenario with ground truth.
     Simulate(cmd::simulate::Args),
+    /// Build a learned-feature map from a COLMAP model of the database images.
+    BuildMap(cmd::build_map::Args),
+    /// Show what a map holds.
+    MapInfo(cmd::map_info::Args),
 }
 
 fn main() -> ExitCode {
@@ -41,6 +45,8 @@ fn main() -> ExitCode {
         Command::Eval(args) => cmd::eval::execute(args),
         Command::Fuse(args) => cmd::fuse::execute(args),
         Command::Simulate(args) => cmd::simulate::execute(args),
+        Command::BuildMap(args) => cmd::build_map::execute(args),
+        Command::MapInfo(args) => cmd::map_info::execute(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

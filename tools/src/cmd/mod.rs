@@ -1,6 +1,8 @@
 //! One module per subcommand: argument struct and the call into the library.
+pub mod build_map;
 pub mod calibrate;
 pub mod eval;
 pub mod fuse;
+pub mod map_info;
 pub mod run;
 pub mod simulate;

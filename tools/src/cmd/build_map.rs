@@ -1,0 +1,194 @@
+//! `reloc-pdr build-map`: a learned-feature map from a COLMAP model of the database images
+//! (`reloc_pdr_maps::build::run`), with progress bars and a summary.
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use anyhow::{bail, Context};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use reloc_pdr_core::features::{ExtractorConfig, FeatureKind, MatchConfig};
+use reloc_pdr_maps::build::features::OrtFeatures;
+use reloc_pdr_maps::build::global::VladBackend;
+use reloc_pdr_maps::build::{
+    run, BuildConfig, FrameSource, GlobalBackend, ProgressEvent, ShardSpec, Work,
+};
+use reloc_pdr_maps::store::{DescriptorType, Map};
+
+/// Arguments of `reloc-pdr build-map`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// COLMAP model folder (text or binary) of the database images.
+    #[arg(long)]
+    colmap: PathBuf,
+    /// Folder the model's image names are relative to.
+    #[arg(long)]
+    images: PathBuf,
+    /// Output map file (SQLite); with --shard, the shard file.
+    #[arg(long)]
+    out: PathBuf,
+    /// COLMAP database.db of the same images (checked against the model).
+    #[arg(long)]
+    database: Option<PathBuf>,
+    /// Surveyed tags (`world/tags.csv` format): the map comes out in their frame.
+    #[arg(long, conflicts_with = "tag_size")]
+    tags: Option<PathBuf>,
+    /// AprilTag edge (black square), metres: metric scale and z up from the tags.
+    #[arg(long)]
+    tag_size: Option<f64>,
+    /// AprilTag family.
+    #[arg(long, default_value = "tag36h11")]
+    tag_family: String,
+    /// Local features: xfeat or superpoint.
+    #[arg(long, default_value = "xfeat")]
+    features: String,
+    /// The local-feature ONNX model (default: .deps/models/xfeat.onnx).
+    #[arg(long)]
+    feature_model: Option<PathBuf>,
+    /// Global descriptor: vlad (no weights) or netvlad (--global-model).
+    #[arg(long, default_value = "vlad")]
+    global: String,
+    /// NetVLAD ONNX model (RGB in, one vector out).
+    #[arg(long)]
+    global_model: Option<PathBuf>,
+    /// Extract and match shard K of N (1-based) into --out.
+    #[arg(long, conflicts_with = "merge")]
+    shard: Option<String>,
+    /// Join these shard files, triangulate and write the map.
+    #[arg(long, num_args = 1..)]
+    merge: Vec<PathBuf>,
+    /// Store descriptors as f16 (half the size) instead of f32.
+    #[arg(long)]
+    f16: bool,
+    /// Parallel feature extractors (default: rayon's thread count, i.e. the cores).
+    #[arg(long)]
+    workers: Option<usize>,
+}
+
+/// One progress bar per stage.
+struct Bars {
+    bar: Mutex<Option<ProgressBar>>,
+}
+
+impl Bars {
+    fn event(&self, e: ProgressEvent) {
+        let Ok(mut slot) = self.bar.lock() else {
+            return;
+        };
+        match e {
+            ProgressEvent::Start(stage, total) => {
+                let bar = ProgressBar::new(total as u64);
+                if let Ok(style) = ProgressStyle::with_template(
+                    "{msg:>20} [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}",
+                ) {
+                    bar.set_style(style.progress_chars("=> "));
+                }
+                bar.set_message(stage.label());
+                *slot = Some(bar);
+            }
+            ProgressEvent::Advance(_) => {
+                if let Some(b) = slot.as_ref() {
+                    b.inc(1);
+                }
+            }
+            ProgressEvent::Finish(_) => {
+                if let Some(b) = slot.take() {
+                    b.finish();
+                }
+            }
+        }
+    }
+}
+
+/// Runs the command.
+pub fn execute(args: Args) -> anyhow::Result<()> {
+    let kind: FeatureKind = args.features.parse()?;
+    let mut config = BuildConfig::new(&args.colmap, &args.images, &args.out);
+    config.database = args.database.clone();
+    config.frame = match (&args.tags, args.tag_size) {
+        (Some(path), _) => FrameSource::TagsFile {
+            path: path.clone(),
+            family: args.tag_family.clone(),
+        },
+        (None, Some(size)) => FrameSource::TagSize {
+            size,
+            family: args.tag_family.clone(),
+        },
+        (None, None) => FrameSource::Colmap,
+    };
+    config.work = match (&args.shard, args.merge.is_empty()) {
+        (Some(s), _) => Work::Shard(s.parse::<ShardSpec>()?),
+        (None, false) => Work::Merge(args.merge.clone()),
+        (None, true) => Work::OneShot,
+    };
+    if args.f16 {
+        config.descriptor_type = DescriptorType::F16;
+    }
+    config.validate()?;
+
+    let vlad = VladBackend::default();
+    let global: Option<&dyn GlobalBackend> = match args.global.as_str() {
+        "vlad" => Some(&vlad),
+        "netvlad" => bail!(
+            "--global netvlad: the NetVLAD ONNX backend is not part of this build yet; use --global vlad"
+        ),
+        other => bail!("unknown --global `{other}` (known: vlad, netvlad)"),
+    };
+    if args.global_model.is_some() && args.global != "netvlad" {
+        bail!("--global-model is only used with --global netvlad");
+    }
+    let mut extractor = ExtractorConfig::new(kind);
+    extractor.model = args.feature_model.clone();
+    extractor.intra_threads = 1;
+    let workers = args
+        .workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let features = OrtFeatures::new(&extractor, workers, MatchConfig::preset(kind))?;
+
+    let bars = Bars {
+        bar: Mutex::new(None),
+    };
+    let report = run(&config, &features, global, &|e| bars.event(e))
+        .with_context(|| format!("build-map {}", args.out.display()))?;
+
+    let n = report.images.max(1) as f64;
+    println!(
+        "{}: {} images, {} pairs ({:?}), {} of {} putative matches verified in {} pairs",
+        args.out.display(),
+        report.images,
+        report.pairs,
+        report.pair_source,
+        report.verified_matches,
+        report.putative_matches,
+        report.verified_pairs
+    );
+    for (stage, s) in &report.seconds {
+        println!("  {:<20} {:8.1} s", stage.label(), s);
+    }
+    println!(
+        "  total {:.1} s, {:.3} s per database image",
+        report.total_seconds,
+        report.total_seconds / n
+    );
+    if matches!(config.work, Work::Shard(_)) {
+        println!(
+            "  shard: features of {} images stored",
+            report.extracted_images
+        );
+        return Ok(());
+    }
+    let map = Map::open(&args.out)?;
+    let s = map.stats()?;
+    println!(
+        "  {} 3-D points, mean track length {:.2}, mean reprojection error {:.2} px",
+        s.points3d, s.mean_track_length, s.mean_reprojection_error_px
+    );
+    match report.scale {
+        Some(scale) => println!("  scale {scale:.6} m per COLMAP unit, {} tags", report.tags),
+        None => println!("  no metric scale (no tags given)"),
+    }
+    if let Some(g) = report.gravity_error_deg {
+        println!("  gravity vs surveyed frame {g:.3} deg");
+    }
+    Ok(())
+}
