@@ -4,5 +4,6 @@
 
 pub mod build;
 pub mod colmap;
+pub mod covisibility;
 pub mod store;
 pub mod tags;
