@@ -13,7 +13,7 @@ use crate::colmap::Reconstruction;
 use crate::store::TagRecord;
 use crate::tags::{
     detect_files, estimate_tag_frame, gravity_error_deg, read_tag_reference, views_from_detections,
-    DetectorConfig, TagFamily, TagFrameConfig, TagScaleInput,
+    DetectorConfig, TagFamily, TagScaleInput,
 };
 
 /// The frame a build ends up with.
@@ -90,7 +90,7 @@ pub fn recover_frame(
         .collect();
     let views = views_from_detections(model, &detections, |cam, px| cam.pixel_to_normalized(px))?;
     let cameras: Vec<_> = model.images.values().map(|im| im.cam_from_world).collect();
-    let report = estimate_tag_frame(&views, &cameras, &input.scale, &TagFrameConfig::default())?;
+    let report = estimate_tag_frame(&views, &cameras, &input.scale, &config.tag_frame)?;
     let wfc = Similarity::from_json(&report.world_from_colmap);
     let gravity = report.world_fit.as_ref().map(|fit| {
         let up = Vector3::from(report.gravity.up);

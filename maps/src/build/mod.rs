@@ -131,6 +131,8 @@ pub struct BuildConfig {
     pub verify: VerifyConfig,
     /// Triangulation.
     pub triangulation: TriangulationConfig,
+    /// Tag triangulation and world fit.
+    pub tag_frame: crate::tags::TagFrameConfig,
     /// One-shot, shard or merge.
     pub work: Work,
     /// Storage type of the map's descriptors (shards always store f32).
@@ -149,6 +151,7 @@ impl BuildConfig {
             pairs: PairConfig::default(),
             verify: VerifyConfig::default(),
             triangulation: TriangulationConfig::default(),
+            tag_frame: build_tag_frame_config(),
             work: Work::OneShot,
             descriptor_type: DescriptorType::F32,
         }
@@ -180,6 +183,17 @@ impl BuildConfig {
         }
         Ok(())
     }
+}
+
+/// The tag settings of a build: the tag module's defaults with a 4 px RMS (the same as the
+/// point triangulation's 4 px; COLMAP-estimated poses reproject tag corners 2-3 px off, so
+/// 2 px dropped 7 of the 10 tags of the `tiny` scenario, a training figure) and a 1° ray
+/// angle.
+pub fn build_tag_frame_config() -> crate::tags::TagFrameConfig {
+    let mut c = crate::tags::TagFrameConfig::default();
+    c.triangulation.max_rms_px = 4.0;
+    c.triangulation.min_ray_angle_deg = 1.0;
+    c
 }
 
 /// Pipeline stages, for progress reports.
