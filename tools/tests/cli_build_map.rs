@@ -1,0 +1,298 @@
+//! `build-map` and `map-info` from the command line.
+//!
+//! Bad input (fast, a hand-written three-image model): each case is a clear error naming the
+//! problem, exit code 1 and no map file left behind. They load the shared XFeat model
+//! (skipped with a message when `RELOC_PDR_SHARED` is unset).
+//!
+//! The `tiny` scenario build (scale error, camera-centre RMS, points, two shards = one shot)
+//! takes 3-7 minutes on the shared 2-core machine, so it is `#[ignore]`d: run it with
+//! `cargo test --release -p reloc-pdr --test cli_build_map -- --ignored --nocapture`.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use reloc_pdr_core::shared_data::shared_path;
+
+fn xfeat() -> Option<PathBuf> {
+    let Some(p) = shared_path("models/xfeat.onnx") else {
+        eprintln!("RELOC_PDR_SHARED is unset: skipping build-map test");
+        return None;
+    };
+    assert!(p.is_file(), "{} missing", p.display());
+    Some(p)
+}
+
+fn reloc(args: &[&str]) -> Output {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let ort = std::env::var("ORT_DYLIB_PATH").unwrap_or_else(|_| {
+        root.join(".deps/libonnxruntime.so.1.31.1")
+            .to_string_lossy()
+            .into_owned()
+    });
+    Command::new(env!("CARGO_BIN_EXE_reloc-pdr"))
+        .args(args)
+        .env("ORT_DYLIB_PATH", ort)
+        .output()
+        .expect("run reloc-pdr")
+}
+
+const CAMERAS: &str = "1 PINHOLE 640 480 500 500 320 240\n";
+
+fn images_txt(names: &[&str]) -> String {
+    names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| format!("{} 1 0 0 0 {} 0 0 1 {n}\n\n", i + 1, i as f64 * 0.3))
+        .collect()
+}
+
+/// A model folder and an image folder with three (empty) image files.
+fn fixture(dir: &Path, names: &[&str]) -> (PathBuf, PathBuf) {
+    let model = dir.join("model");
+    let images = dir.join("images");
+    std::fs::create_dir_all(&model).expect("mkdir");
+    std::fs::create_dir_all(&images).expect("mkdir");
+    std::fs::write(model.join("cameras.txt"), CAMERAS).expect("write");
+    std::fs::write(model.join("images.txt"), images_txt(names)).expect("write");
+    std::fs::write(model.join("points3D.txt"), "").expect("write");
+    for n in names {
+        std::fs::write(images.join(n), b"").expect("write");
+    }
+    (model, images)
+}
+
+/// Runs build-map and checks: exit 1, stderr contains `needle`, no file in `dir` besides
+/// the inputs.
+fn expect_failure(dir: &Path, extra: &[&str], model: &Path, images: &Path, needle: &str) {
+    let Some(xfeat) = xfeat() else { return };
+    let out = dir.join("map.db");
+    let mut args = vec![
+        "build-map",
+        "--colmap",
+        model.to_str().expect("utf8"),
+        "--images",
+        images.to_str().expect("utf8"),
+        "--out",
+        out.to_str().expect("utf8"),
+        "--feature-model",
+        xfeat.to_str().expect("utf8"),
+    ];
+    args.extend_from_slice(extra);
+    let o = reloc(&args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    assert!(err.contains(needle), "expected `{needle}` in: {err}");
+    let left: Vec<String> = std::fs::read_dir(dir)
+        .expect("ls")
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n != "model" && n != "images" && n != "tags.csv")
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+#[test]
+fn missing_model_file_is_an_error() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (model, images) = fixture(dir.path(), &["a.png", "b.png", "c.png"]);
+    std::fs::remove_file(model.join("images.txt")).expect("rm");
+    expect_failure(dir.path(), &[], &model, &images, "images");
+}
+
+#[test]
+fn truncated_model_file_is_an_error() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (model, images) = fixture(dir.path(), &["a.png", "b.png", "c.png"]);
+    let text = images_txt(&["a.png", "b.png", "c.png"]);
+    std::fs::write(model.join("images.txt"), &text[..text.len() / 2 - 7]).expect("write");
+    expect_failure(dir.path(), &[], &model, &images, "images.txt");
+}
+
+#[test]
+fn images_missing_from_the_folder_are_listed() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (model, images) = fixture(dir.path(), &["a.png", "b.png", "c.png"]);
+    std::fs::remove_file(images.join("b.png")).expect("rm");
+    expect_failure(
+        dir.path(),
+        &[],
+        &model,
+        &images,
+        "missing from the image folder: b.png",
+    );
+}
+
+#[test]
+fn an_image_named_twice_is_an_error() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (model, images) = fixture(dir.path(), &["a.png", "b.png", "a.png"]);
+    expect_failure(dir.path(), &[], &model, &images, "a.png");
+}
+
+#[test]
+fn a_tag_file_with_bad_rows_is_an_error() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (model, images) = fixture(dir.path(), &["a.png", "b.png", "c.png"]);
+    let tags = dir.path().join("tags.csv");
+    std::fs::write(
+        &tags,
+        "id,size,cx,cy,cz,nx,ny,nz,x0,y0,z0,x1,y1,z1,x2,y2,z2,x3,y3,z3\n0,0.16,abc,0,0,0,-1,0,0,0,0,0,0,0,0,0,0,0,0,0\n",
+    )
+    .expect("write");
+    let t = tags.to_str().expect("utf8").to_owned();
+    expect_failure(dir.path(), &["--tags", &t], &model, &images, "tags.csv:2");
+}
+
+#[test]
+fn map_info_of_a_missing_map_is_an_error() {
+    let o = reloc(&["map-info", "/nonexistent/map.db", "--json"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no such map file"));
+}
+
+/// Camera centres of `mapping/groundtruth.tum` (frame i = image `i + 1`).
+fn groundtruth_centres(path: &Path) -> Vec<[f64; 3]> {
+    std::fs::read_to_string(path)
+        .expect("groundtruth")
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .map(|l| {
+            let v: Vec<f64> = l
+                .split_whitespace()
+                .map(|x| x.parse().expect("number"))
+                .collect();
+            [v[1], v[2], v[3]]
+        })
+        .collect()
+}
+
+fn build(tiny: &Path, out: &Path, xfeat: &Path, extra: &[&str]) -> Output {
+    let colmap = tiny.join("mapping/colmap");
+    let images = tiny.join("mapping/images");
+    let tags = tiny.join("world/tags.csv");
+    let mut args = vec![
+        "build-map",
+        "--colmap",
+        colmap.to_str().expect("utf8"),
+        "--images",
+        images.to_str().expect("utf8"),
+        "--out",
+        out.to_str().expect("utf8"),
+        "--tags",
+        tags.to_str().expect("utf8"),
+        "--feature-model",
+        xfeat.to_str().expect("utf8"),
+    ];
+    args.extend_from_slice(extra);
+    let o = reloc(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    println!("{}", String::from_utf8_lossy(&o.stdout));
+    o
+}
+
+/// The `tiny` scenario (seed 7), one shot with `--tags`, then two shards merged.
+#[test]
+#[ignore = "3-7 min on 2 shared cores; run with --ignored --nocapture"]
+fn tiny_scenario_map_is_metric_and_shards_equal_one_shot() {
+    use reloc_pdr_maps::store::Map;
+    let Some(xfeat) = xfeat() else { return };
+    let dir = tempfile::tempdir().expect("tmp");
+    let tiny = match std::env::var_os("RELOC_PDR_TINY") {
+        Some(p) => PathBuf::from(p),
+        None => {
+            let t = dir.path().join("tiny");
+            let o = reloc(&[
+                "simulate",
+                "--scenario",
+                "tiny",
+                "--seed",
+                "7",
+                "--out",
+                t.to_str().expect("utf8"),
+            ]);
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            t
+        }
+    };
+    let one = dir.path().join("one.db");
+    build(&tiny, &one, &xfeat, &[]);
+
+    let scenario: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(tiny.join("scenario.json")).expect("scenario"),
+    )
+    .expect("json");
+    let true_scale = scenario["world_from_colmap"]["scale"]
+        .as_f64()
+        .expect("scale");
+    let map = Map::open(&one).expect("open");
+    let stats = map.stats().expect("stats");
+    let scale = map.meta().world_from_colmap.scale;
+    let scale_error = scale / true_scale - 1.0;
+    let gt = groundtruth_centres(&tiny.join("mapping/groundtruth.tum"));
+    let images = map.images().expect("images");
+    let mut sq = 0.0;
+    for im in &images {
+        let c = im.cam_from_world.inverse().translation.vector;
+        let g = gt[(im.image_id - 1) as usize];
+        sq += (c.x - g[0]).powi(2) + (c.y - g[1]).powi(2) + (c.z - g[2]).powi(2);
+    }
+    let rms = (sq / images.len() as f64).sqrt();
+    println!(
+        "tiny seed 7: scale error {:+.3} %, camera-centre RMS {:.4} m, {} points, track {:.2}, reprojection {:.2} px, gravity {:?} deg",
+        100.0 * scale_error,
+        rms,
+        stats.points3d,
+        stats.mean_track_length,
+        stats.mean_reprojection_error_px,
+        map.meta().gravity_error_deg
+    );
+    assert!(stats.points3d > 5000, "{} points", stats.points3d);
+    assert!(scale_error.abs() < 0.02, "scale error {scale_error}");
+    assert!(rms < 0.10, "camera-centre RMS {rms} m");
+
+    let info = reloc(&["map-info", one.to_str().expect("utf8"), "--json"]);
+    assert!(info.status.success());
+    let j: serde_json::Value = serde_json::from_slice(&info.stdout).expect("json");
+    for key in [
+        "images",
+        "points3d",
+        "mean_track_length",
+        "mean_reprojection_error_px",
+        "feature_model",
+        "global_model",
+        "scale",
+        "world_from_colmap",
+    ] {
+        assert!(!j[key].is_null(), "map-info lacks {key}");
+    }
+    assert_eq!(
+        j["world_from_colmap"]["rotation"].as_array().map(Vec::len),
+        Some(3)
+    );
+
+    // Two shards, merged, equal the one-shot map.
+    let s1 = dir.path().join("s1.db");
+    let s2 = dir.path().join("s2.db");
+    build(&tiny, &s1, &xfeat, &["--shard", "1/2"]);
+    build(&tiny, &s2, &xfeat, &["--shard", "2/2"]);
+    let merged = dir.path().join("merged.db");
+    build(
+        &tiny,
+        &merged,
+        &xfeat,
+        &[
+            "--merge",
+            s1.to_str().expect("utf8"),
+            s2.to_str().expect("utf8"),
+        ],
+    );
+    let m = Map::open(&merged).expect("merged");
+    assert_eq!(m.stats().expect("stats"), stats);
+    assert_eq!(m.points().expect("p"), map.points().expect("p"));
+    assert_eq!(m.matches().expect("m"), map.matches().expect("m"));
+    assert_eq!(
+        m.global_descriptors().expect("g"),
+        map.global_descriptors().expect("g")
+    );
+    assert_eq!(m.meta().world_from_colmap, map.meta().world_from_colmap);
+}
