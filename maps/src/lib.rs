@@ -2,6 +2,8 @@
 #![deny(missing_docs)]
 #![warn(clippy::unwrap_used)]
 
+pub mod build;
 pub mod colmap;
 pub mod covisibility;
+pub mod store;
 pub mod tags;
