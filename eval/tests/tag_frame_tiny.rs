@@ -29,6 +29,7 @@ fn tiny() -> Scene {
         seed: 7,
         size: None,
         out: root.clone(),
+        force: false,
     };
     simulate(&world, &options, &NoProgress).expect("simulate tiny");
     Scene { _dir: dir, root }
