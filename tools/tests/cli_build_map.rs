@@ -86,7 +86,7 @@ fn expect_failure(dir: &Path, extra: &[&str], model: &Path, images: &Path, needl
         .expect("ls")
         .filter_map(|e| e.ok())
         .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n != "model" && n != "images" && n != "tags.csv")
+        .filter(|n| !["model", "images", "tags.csv", "database.db"].contains(&n.as_str()))
         .collect();
     assert!(left.is_empty(), "left behind: {left:?}");
 }
@@ -127,6 +127,43 @@ fn an_image_named_twice_is_an_error() {
     let dir = tempfile::tempdir().expect("tmp");
     let (model, images) = fixture(dir.path(), &["a.png", "b.png", "a.png"]);
     expect_failure(dir.path(), &[], &model, &images, "a.png");
+}
+
+#[test]
+fn a_database_of_other_images_is_an_error() {
+    use reloc_pdr_maps::colmap::database::{Database, DbImage};
+    use reloc_pdr_maps::colmap::{Camera, CameraModel};
+    let dir = tempfile::tempdir().expect("tmp");
+    let (model, images) = fixture(dir.path(), &["a.png", "b.png", "c.png"]);
+    let db_path = dir.path().join("database.db");
+    {
+        let db = Database::create(&db_path).expect("create database");
+        let camera = Camera {
+            camera_id: 1,
+            model: CameraModel::Pinhole,
+            width: 640,
+            height: 480,
+            params: vec![500.0, 500.0, 320.0, 240.0],
+        };
+        db.add_camera(&camera, false).expect("camera");
+        for (id, name) in [(1, "a.png"), (2, "b.png"), (3, "other.png")] {
+            db.add_image(&DbImage {
+                image_id: id,
+                name: name.into(),
+                camera_id: 1,
+                prior: None,
+            })
+            .expect("image");
+        }
+    }
+    let db = db_path.to_str().expect("utf8").to_owned();
+    expect_failure(
+        dir.path(),
+        &["--database", &db],
+        &model,
+        &images,
+        "image `c.png` of the model is not in the database",
+    );
 }
 
 #[test]

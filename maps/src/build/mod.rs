@@ -121,7 +121,8 @@ pub struct BuildConfig {
     pub images_dir: PathBuf,
     /// Output map (or shard) file.
     pub out: PathBuf,
-    /// Optional COLMAP `database.db` of the same images (checked against the model).
+    /// Optional COLMAP `database.db` of the same images: every model image must be in it under
+    /// the same name and id.
     pub database: Option<PathBuf>,
     /// World frame.
     pub frame: FrameSource,

@@ -43,6 +43,9 @@ pub fn run(
     let mut report = BuildReport::default();
     let model = read_model(&config.colmap_dir)?;
     check_images(config, &model)?;
+    if let Some(db) = &config.database {
+        check_database(db, &model)?;
+    }
     let frame_input = prepare_frame(config)?;
     report.images = model.images.len();
     let ids: Vec<u32> = model.images.keys().copied().collect();
@@ -120,6 +123,38 @@ pub fn run(
 }
 
 /// Every model image must be in the image folder, once.
+/// Checks that a user's COLMAP `database.db` describes the model's images: every model image is
+/// in the database under the same name and id (a database of another capture, or one whose ids
+/// were renumbered, would silently mix up images in COLMAP tools run on both).
+fn check_database(db: &Path, model: &Reconstruction) -> Result<()> {
+    let images = crate::colmap::database::Database::open_read_only(db)?.images()?;
+    let by_name: HashMap<&str, u32> = images
+        .values()
+        .map(|im| (im.name.as_str(), im.image_id))
+        .collect();
+    for im in model.images.values() {
+        match by_name.get(im.name.as_str()) {
+            None => {
+                return Err(Error::invalid(
+                    db,
+                    format!("image `{}` of the model is not in the database", im.name),
+                ))
+            }
+            Some(&id) if id != im.image_id => {
+                return Err(Error::invalid(
+                    db,
+                    format!(
+                        "image `{}` has id {id} in the database but {} in the model",
+                        im.name, im.image_id
+                    ),
+                ))
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(())
+}
+
 fn check_images(config: &BuildConfig, model: &Reconstruction) -> Result<()> {
     if model.images.is_empty() {
         return Err(Error::invalid(

@@ -27,7 +27,8 @@ pub struct Args {
     /// Output map file (SQLite); with --shard, the shard file.
     #[arg(long)]
     out: PathBuf,
-    /// COLMAP database.db of the same images (checked against the model).
+    /// COLMAP database.db of the same images: every model image must be in it under the same
+    /// name and id.
     #[arg(long)]
     database: Option<PathBuf>,
     /// Surveyed tags (`world/tags.csv` format): the map comes out in their frame.
