@@ -130,14 +130,33 @@ fn decode_jpeg_apriltag(path: &Path) -> Result<(usize, usize, Vec<u8>)> {
         fn pjpeg_to_u8_baseline(pj: *mut c_void) -> *mut apriltag_sys::image_u8_t;
         fn pjpeg_destroy(pj: *mut c_void);
     }
+    // The leading fields of pjpeg.h's `struct pjpeg` and `struct pjpeg_component`:
+    // `pjpeg_to_u8_baseline` asserts (aborts the process) on a decode without components or
+    // with a first component smaller than the image, so both are checked here first.
+    #[repr(C)]
+    struct PjpegHeader {
+        error: c_int,
+        width: u32,
+        height: u32,
+        ncomponents: c_int,
+        components: *const PjpegComponentHeader,
+    }
+    #[repr(C)]
+    struct PjpegComponentHeader {
+        width: u32,
+        height: u32,
+        stride: u32,
+        data: *const u8,
+    }
     let bad = |m: String| Error::invalid(path, m);
     let c_path = std::ffi::CString::new(path.as_os_str().as_encoded_bytes())
         .map_err(|_| bad("path contains a NUL byte".into()))?;
     if !path.is_file() {
         return Err(bad("no such image file".into()));
     }
-    // SAFETY: c_path is a valid NUL-terminated string for the call; a non-null pjpeg is
-    // decoded once and destroyed once; the image is read within width/height/stride and then
+    // SAFETY: c_path is a valid NUL-terminated string for the call; a non-null pjpeg starts
+    // with the fields of `PjpegHeader` (pjpeg.h) and `components` points at `ncomponents`
+    // components when `ncomponents > 0`; it is decoded once and destroyed once; the image is read within width/height/stride and then
     // destroyed.
     unsafe {
         let mut err: c_int = 0;
@@ -149,6 +168,24 @@ fn decode_jpeg_apriltag(path: &Path) -> Result<(usize, usize, Vec<u8>)> {
             return Err(bad(format!(
                 "AprilTag JPEG decoder failed (pjpeg error {err})"
             )));
+        }
+        let header = &*(pj as *const PjpegHeader);
+        let first = if header.ncomponents > 0 && !header.components.is_null() {
+            Some(&*header.components)
+        } else {
+            None
+        };
+        let decodable = header.error == 0
+            && header.width > 0
+            && header.height > 0
+            && first.is_some_and(|c| {
+                c.width >= header.width && c.height >= header.height && !c.data.is_null()
+            });
+        if !decodable {
+            pjpeg_destroy(pj);
+            return Err(bad(
+                "AprilTag JPEG decoder found no image data (not a baseline JPEG?)".into(),
+            ));
         }
         let im = pjpeg_to_u8_baseline(pj);
         pjpeg_destroy(pj);
