@@ -78,8 +78,7 @@ fn tukey_graph_shrugs_off_outliers_that_ruin_dw_and_the_plain_graph() {
     let clean = table[0];
     let at30 = table[2];
     // Goal: at 10% and 30% outliers, the Tukey graphs stay within 20% of their outlier-free
-    // RMSE, smoothed and live ... (50% is printed, not asserted: with half the first fixes wrong
-    // the frame start of this version can settle on a wrong frame on one of the seeds.)
+    // RMSE, smoothed and live ...
     for (level, bound) in [(1, 1.2), (2, 1.2)] {
         for m in [0, 1] {
             let (s, l) = table[level][m];
@@ -89,6 +88,20 @@ fn tukey_graph_shrugs_off_outliers_that_ruin_dw_and_the_plain_graph() {
                 clean[m]
             );
         }
+    }
+    // ... and at 50% the smoothed RMSE within 50% of it (the frame start settles only on
+    // three agreeing positions, or two whose yaws confirm the rotation: before that rule, one
+    // seed settled on a pair of wrong fixes and ended ~60 m off). The live output is bounded
+    // more loosely: on seed 11 the first good fix is followed by seven wrong ones, and until
+    // good fixes agree, the live output follows the best provisional frame, which for a few
+    // steps is a wrong one.
+    for m in [0, 1] {
+        let (s, l) = table[3][m];
+        assert!(
+            s <= 1.5 * clean[m].0 && l <= 1.5,
+            "method {m} at 50%: {s}/{l} vs clean {:?}",
+            clean[m]
+        );
     }
     // ... while DW and the graph without kernel are several (>= 3) times worse than that.
     for m in [2, 3] {

@@ -5,8 +5,10 @@
 //! pair of fixes PDR carried at least `frame_min_pair_m` apart (direction of the fix
 //! displacement minus direction of the PDR displacement). Each candidate is scored by its
 //! support: the fixes whose position fits (the offset most fixes agree with, within
-//! `gate_sigmas * sigma + frame_drift_fraction * distance from the centroid`) plus the yaws
-//! within `frame_yaw_tolerance_rad`; the best (then the smallest summed residual) wins. The
+//! `gate_sigmas * sigma + frame_drift_fraction * distance from the centroid`) plus, among those
+//! fixes only, the yaws within `frame_yaw_tolerance_rad` (a wrong fix's random yaw that happens
+//! to agree with a rotation is no evidence for it); the best (then the smallest summed
+//! residual) wins. The
 //! rotation is then refined as the inverse-variance circular mean of the supporting yaw and pair
 //! candidates, the offset as the mean over the fitting fixes. The graph refines both afterwards.
 
@@ -33,8 +35,10 @@ pub struct FrameFit {
     pub translation: [f64; 2],
     /// Per start fix: its position fits the frame.
     pub inliers: Vec<bool>,
-    /// Support of the chosen rotation (fitting positions plus agreeing yaws).
+    /// Support of the chosen rotation (fitting positions plus their agreeing yaws).
     pub support: usize,
+    /// Fixes whose position fits and whose yaw agrees with the rotation.
+    pub yaw_inliers: usize,
 }
 
 impl FrameFit {
@@ -126,7 +130,7 @@ pub fn fit_frame(config: &FusionConfig, steps: &[Step], fixes: &[NodeFix]) -> Op
         })
         .collect();
     // Score every candidate rotation.
-    let evaluate = |theta: f64| -> (Vec<bool>, [f64; 2], usize, f64) {
+    let evaluate = |theta: f64| -> (Vec<bool>, [f64; 2], usize, f64, usize) {
         let offsets: Vec<[f64; 2]> = fixes
             .iter()
             .zip(&q)
@@ -166,15 +170,19 @@ pub fn fit_frame(config: &FusionConfig, steps: &[Step], fixes: &[NodeFix]) -> Op
         }
         let yaws = yaw_theta
             .iter()
-            .flatten()
-            .filter(|y| wrap_angle(**y - theta).abs() <= config.frame_yaw_tolerance_rad)
+            .zip(&inliers)
+            .filter(|(y, ok)| {
+                **ok && y.is_some_and(|y| {
+                    wrap_angle(y - theta).abs() <= config.frame_yaw_tolerance_rad
+                })
+            })
             .count();
         let support = inliers.iter().filter(|b| **b).count() + yaws;
-        (inliers, t, support, residual)
+        (inliers, t, support, residual, yaws)
     };
     let mut best: Option<(usize, f64, usize)> = None;
     for (k, c) in candidates.iter().enumerate() {
-        let (_, _, support, residual) = evaluate(c.theta);
+        let (_, _, support, residual, _) = evaluate(c.theta);
         let better = match best {
             None => true,
             Some((s, r, _)) => support > s || (support == s && residual < r),
@@ -185,7 +193,7 @@ pub fn fit_frame(config: &FusionConfig, steps: &[Step], fixes: &[NodeFix]) -> Op
     }
     let (_, _, k) = best?;
     let seed = candidates[k].theta;
-    let (inliers, _, _, _) = evaluate(seed);
+    let (inliers, _, _, _, _) = evaluate(seed);
     // Refine: inverse-variance circular mean of the candidates that agree with the seed and
     // come from fitting fixes only.
     let (mut sx, mut sy) = (0.0, 0.0);
@@ -201,7 +209,7 @@ pub fn fit_frame(config: &FusionConfig, steps: &[Step], fixes: &[NodeFix]) -> Op
     } else {
         sy.atan2(sx)
     };
-    let (inliers, _, support, _) = evaluate(theta);
+    let (inliers, _, support, _, yaw_inliers) = evaluate(theta);
     let n_in = inliers.iter().filter(|b| **b).count().max(1) as f64;
     let mut translation = [0.0; 2];
     for ((f, p), ok) in fixes.iter().zip(&q).zip(&inliers) {
@@ -216,6 +224,7 @@ pub fn fit_frame(config: &FusionConfig, steps: &[Step], fixes: &[NodeFix]) -> Op
         translation,
         inliers,
         support,
+        yaw_inliers,
     })
 }
 
@@ -247,6 +256,7 @@ mod tests {
             translation: [10.0, -5.0],
             inliers: vec![],
             support: 0,
+            yaw_inliers: 0,
         };
         let fixes = [5, 25, 45, 65]
             .iter()

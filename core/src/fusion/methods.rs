@@ -273,11 +273,14 @@ impl MethodRunner {
             // frame (if any) and wait for more.
             return self.rebuild();
         }
-        // Settled once `frame_fixes` agree; after `frame_max_fixes` two agreeing are enough;
-        // after four times that many, whatever fits best (bounds the rebuilds).
+        // Settled once `frame_fixes` positions agree. After `frame_max_fixes` fixes, two
+        // agreeing positions are enough when both their yaws confirm the rotation too (two
+        // positions alone are no evidence: a rotation fitted to a pair of wrong fixes always
+        // makes them agree in direction, and at 50 % outliers some pair of wrong fixes has the
+        // right distance). After four times that many, whatever fits best (bounds the rebuilds).
         let n_start = self.start_fixes.len();
         self.settled = agreeing >= self.config.frame_fixes
-            || (n_start >= self.config.frame_max_fixes && agreeing >= 2.min(n_start))
+            || (n_start >= self.config.frame_max_fixes && agreeing >= 2 && fit.yaw_inliers >= 2)
             || n_start >= 4 * self.config.frame_max_fixes;
         self.frame = Some(fit);
         self.rebuild()?;
