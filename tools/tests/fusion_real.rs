@@ -4,7 +4,8 @@
 //! the smoothed and on the live (`realtime`) output. Scenarios:
 //!
 //! 1. every other marker;
-//! 2. the same with the first fix's yaw turned by 90 degrees: within 10 cm of scenario 1;
+//! 2. the same with the first fix's yaw turned by 90 degrees: within 10 cm of scenario 1, every
+//!    method;
 //! 3. an outage over the middle half of the markers, then fixes again: the error at the odd
 //!    markers after the second resumed fix; and the same outage with a consistent place 10 m off
 //!    fed at its last three even markers (a repeated poster): no jump towards it.
@@ -157,14 +158,11 @@ fn figure1_every_other_marker_and_figure2_first_yaw_turned() {
                 w.name
             ));
         }
-        // The frame start ignores the turned yaw: PDR, DW and the paper graph are unchanged.
-        // Known failure, not asserted: `square_2x` has only 4 fixes, too few for the consensus
-        // frame start to outvote the turned first yaw (15.9 m against 1.8 m for all three
-        // methods in the last measurement; issue 8 stays open for it).
-        if w.name == "square_2x" {
-            continue;
-        }
-        for (b, r) in base.iter().zip(&rot).take(3) {
+        // Every method, the heading model included, gives the same result with the first yaw
+        // turned: the frame start and the yaw gate keep the turned yaw out. (On `square_2x`
+        // every fix is at a corner; before the yaw sigma included the turn at the fix's step,
+        // the right first yaw entered at full weight there and gave 1.44 m against 0.79 m.)
+        for (b, r) in base.iter().zip(&rot) {
             let (eb, er) = (
                 rmse(&errors(&b.smoothed, &w, 0)),
                 rmse(&errors(&r.smoothed, &w, 0)),

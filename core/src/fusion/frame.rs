@@ -26,6 +26,32 @@ pub struct NodeFix {
     pub fix: Fix,
 }
 
+/// How fast PDR turns at step `node`: the largest heading change to a neighbouring step that
+/// exists, radians. A fix's walking direction is compared with the heading of one step; where
+/// the walker turns (a fix taken at a corner) that step's heading is ambiguous by about this
+/// much, so it is added to the fix's yaw sigma ([`yaw_sigma_at`]).
+pub fn local_turn(steps: &[Step], node: usize) -> f64 {
+    let Some(here) = steps.get(node) else {
+        return 0.0;
+    };
+    let back = node
+        .checked_sub(1)
+        .and_then(|j| steps.get(j))
+        .map_or(0.0, |s| wrap_angle(here.heading - s.heading).abs());
+    let ahead = steps
+        .get(node + 1)
+        .map_or(0.0, |s| wrap_angle(s.heading - here.heading).abs());
+    back.max(ahead)
+}
+
+/// The yaw sigma of `fix` at step `node`: the fix's own (`yaw_sigma`) and the ambiguity of the
+/// step heading it is compared with where PDR turns ([`local_turn`]), in quadrature.
+pub fn yaw_sigma_at(config: &FusionConfig, steps: &[Step], node: usize, fix: &Fix) -> f64 {
+    config
+        .yaw_sigma(fix.inliers)
+        .hypot(local_turn(steps, node))
+}
+
 /// A fitted frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrameFit {
@@ -87,10 +113,13 @@ pub fn fit_frame(config: &FusionConfig, steps: &[Step], fixes: &[NodeFix]) -> Op
             .fix
             .camera_yaw
             .map(|y| wrap_angle(y + config.mount_offset_rad - steps[f.node].heading));
+        // A yaw taken where PDR turns by more than the tolerance within a step cannot tell the
+        // rotation to within that tolerance: it is neither a candidate nor support.
+        let t = t.filter(|_| local_turn(steps, f.node) <= config.frame_yaw_tolerance_rad);
         if let Some(theta) = t {
             candidates.push(Candidate {
                 theta,
-                weight: config.yaw_sigma(f.fix.inliers).powi(-2),
+                weight: yaw_sigma_at(config, steps, f.node, &f.fix).powi(-2),
                 from: (i, None),
             });
         }
@@ -307,6 +336,60 @@ mod tests {
         assert!((f.theta - theta).abs() < 1e-9, "{f:?}");
         assert_eq!(f.inliers, vec![false, true, true]);
         assert!((f.translation[0] - 10.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_yaw_at_a_corner_is_weighed_by_the_turn() {
+        let cfg = FusionConfig::default();
+        let (steps, fixes, _) = scene();
+        // Straight on: the fix's own sigma; at the corner (steps 39 -> 40 turn by 1.5 rad) the
+        // turn dominates, on both sides of it.
+        assert_eq!(local_turn(&steps, 10), 0.0);
+        assert!((local_turn(&steps, 39) - 1.5).abs() < 1e-12);
+        assert!((local_turn(&steps, 40) - 1.5).abs() < 1e-12);
+        assert_eq!(local_turn(&steps, 79), 0.0);
+        assert_eq!(local_turn(&steps, 80), 0.0);
+        let f = &fixes[0].fix;
+        assert!((yaw_sigma_at(&cfg, &steps, 10, f) - 0.1).abs() < 1e-12);
+        assert!((yaw_sigma_at(&cfg, &steps, 40, f) - 0.1f64.hypot(1.5)).abs() < 1e-12);
+        // A yaw 0.3 rad off (within the tolerance) taken at the corner is no rotation candidate
+        // and no support: the pair alone decides, exactly.
+        let mut at_corner = fixes[..2].to_vec();
+        at_corner[0].node = 40;
+        let s = &steps[40];
+        let p = FrameFit {
+            theta: 0.7,
+            translation: [10.0, -5.0],
+            inliers: vec![],
+            support: 0,
+            yaw_inliers: 0,
+        }
+        .apply([s.x, s.y]);
+        at_corner[0].fix = Fix {
+            x: p[0],
+            y: p[1],
+            camera_yaw: Some(steps[40].heading + 0.7 + 0.3),
+            ..at_corner[0].fix
+        };
+        at_corner[1].node = 70;
+        let s = &steps[70];
+        let p = FrameFit {
+            theta: 0.7,
+            translation: [10.0, -5.0],
+            inliers: vec![],
+            support: 0,
+            yaw_inliers: 0,
+        }
+        .apply([s.x, s.y]);
+        at_corner[1].fix = Fix {
+            x: p[0],
+            y: p[1],
+            camera_yaw: None,
+            ..at_corner[1].fix
+        };
+        let fit = fit_frame(&cfg, &steps, &at_corner).unwrap();
+        assert!((fit.theta - 0.7).abs() < 1e-9, "{fit:?}");
+        assert_eq!(fit.yaw_inliers, 0);
     }
 
     #[test]

@@ -40,7 +40,7 @@ use super::factors::{
     wrap_angle, HeadingStep, HeadingUnary, PositionFix, ScalePrior, Translation, UnaryFactor,
     YawFix,
 };
-use super::frame::{fit_frame, FrameFit, NodeFix};
+use super::frame::{fit_frame, yaw_sigma_at, FrameFit, NodeFix};
 use super::observations::Fix;
 use super::replay::Point2Smoother;
 use super::robust::{Kernel, KernelKind};
@@ -576,7 +576,9 @@ impl MethodRunner {
         // The walking direction of a fix enters only when it agrees with the estimate's offset
         // within the gate (offset marginal plus the fix's yaw sigma): a yaw taken at a corner
         // must not bend the heading before the kernel can weigh it.
-        let yaw_sigma = self.config.yaw_sigma(fix.inliers);
+        // Where PDR turns at the fix's step, the step heading is ambiguous: the yaw sigma
+        // includes the turn ([`super::frame::yaw_sigma_at`]).
+        let yaw_sigma = yaw_sigma_at(&self.config, &self.steps, node, fix);
         let yaw_ok = match (&self.backend, yaw) {
             (Backend::Heading(s), Some(yaw)) if self.settled => match s.newest_covariance() {
                 Some(c) => {
