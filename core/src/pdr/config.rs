@@ -1,6 +1,6 @@
 //! PDR parameters: every threshold of section III-A of the paper, read from TOML.
 //!
-//! The file has three sections, each optional (missing keys take their default):
+//! The file has four sections, each optional (missing keys take their default):
 //!
 //! ```toml
 //! [attitude]
@@ -16,6 +16,9 @@
 //! [step_length]
 //! k = 0.4741                 # Weinberg K (eq. 2), m / (m/s²)^(1/4)
 //! vertical_cutoff_hz = 3.0   # Hz: low-pass on the vertical acceleration of eq. 2
+//!
+//! [heading]
+//! mode = "step"              # peak | step | stride: yaw at the peak, or mean over the step/stride
 //! ```
 //!
 //! The defaults are tuned on the shared data (humolire user 1 walks, Oxford step counter user 1
@@ -36,6 +39,56 @@ pub struct PdrConfig {
     pub step_detection: StepDetectionConfig,
     /// Step length: Weinberg model (eq. 2).
     pub step_length: StepLengthConfig,
+    /// Step heading: which yaw of the attitude a step takes.
+    pub heading: HeadingConfig,
+}
+
+/// Which yaw a step takes as its heading.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HeadingMode {
+    /// The yaw of the attitude at the step's peak (the paper's PDR): body sway at the peak
+    /// becomes heading noise.
+    Peak,
+    /// The circular mean of the yaw over the samples since the previous step's peak (the
+    /// interval the step's displacement covers).
+    Step,
+    /// The circular mean of the yaw over the last two steps (one stride, left and right: the
+    /// body's sway has the period of a stride and averages out over it).
+    Stride,
+}
+
+impl std::str::FromStr for HeadingMode {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        match s {
+            "peak" => Ok(HeadingMode::Peak),
+            "step" => Ok(HeadingMode::Step),
+            "stride" => Ok(HeadingMode::Stride),
+            o => Err(format!("`{o}` is not one of peak|step|stride")),
+        }
+    }
+}
+
+/// Step heading.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HeadingConfig {
+    /// `peak`, `step` or `stride` (see [`HeadingMode`]).
+    pub mode: HeadingMode,
+}
+
+/// `step` by default: measured on the three shared humolire walks of user 1 (training
+/// figures), fixes at every other marker, the heading model's RMSE at the other markers is
+/// 0.753 / 0.523 / 0.448 m (square_2x / straight / weinberg_1f) against 0.780 / 0.562 / 0.462 m
+/// with `peak`, and PDR's se2 RMSE 1.61 / 4.51 / 2.99 m against 1.60 / 4.52 / 3.06 m; `stride`
+/// lags a step behind at corners (square_2x 2.59 m).
+impl Default for HeadingConfig {
+    fn default() -> Self {
+        Self {
+            mode: HeadingMode::Step,
+        }
+    }
 }
 
 /// Initial attitude: roll and pitch from the mean specific force at the start of the walk.

@@ -17,7 +17,9 @@
 //!    low-passed by a 4th-order Butterworth ([`StepLengthConfig::vertical_cutoff_hz`]).
 //! 4. **Heading** = yaw of the attitude at the step time ([`attitude::heading_of`]; gyro only,
 //!    no magnetometer): the attitude is delayed by the filter's group delay (rounded to whole
-//!    samples) so that it lines up with the filtered peak. Without a gyroscope it stays 0.
+//!    samples) so that it lines up with the filtered peak. With `heading.mode = step` it is the
+//!    circular mean of that yaw over the samples since the previous peak, with `stride` over
+//!    the last two steps ([`HeadingMode`]). Without a gyroscope it stays 0.
 //! 5. **Position** eq. 3 from (0, 0).
 //!
 //! [`Pdr::push`] consumes one sample and returns a step as soon as one is confirmed. Until the
@@ -35,7 +37,9 @@ use std::collections::VecDeque;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-pub use config::{AttitudeConfig, PdrConfig, StepDetectionConfig, StepLengthConfig};
+pub use config::{
+    AttitudeConfig, HeadingConfig, HeadingMode, PdrConfig, StepDetectionConfig, StepLengthConfig,
+};
 pub use step_length::{
     calibrate_k, calibrate_k_similarity, KCalibration, KSimilarity, PathSegment,
 };
@@ -106,6 +110,11 @@ struct Running {
     y: f64,
     steps: usize,
     gravity: f64,
+    heading_mode: HeadingMode,
+    /// Sums of cos and sin of the yaw over the current step's samples.
+    yaw_sum: [f64; 2],
+    /// The same sums over the previous step.
+    prev_yaw_sum: [f64; 2],
 }
 
 impl Pdr {
@@ -225,6 +234,9 @@ impl Pdr {
             y: 0.0,
             steps: 0,
             gravity,
+            heading_mode: self.config.heading.mode,
+            yaw_sum: [0.0; 2],
+            prev_yaw_sum: [0.0; 2],
         };
         for s in &buffer {
             self.ready.extend(run.process(s));
@@ -278,14 +290,35 @@ impl Running {
         let v = d.payload.vertical;
         self.vertical_max = self.vertical_max.max(v);
         self.vertical_min = self.vertical_min.min(v);
+        if self.has_gyro && self.heading_mode != HeadingMode::Peak {
+            let (s, c) = heading_of(&d.payload.world_from_body).sin_cos();
+            self.yaw_sum[0] += c;
+            self.yaw_sum[1] += s;
+        }
         if !is_step {
             return None;
         }
         let step_length = weinberg_step_length(self.k, self.vertical_max, self.vertical_min);
-        let heading = if self.has_gyro {
-            heading_of(&d.payload.world_from_body)
-        } else {
+        let heading = if !self.has_gyro {
             0.0
+        } else {
+            let peak = heading_of(&d.payload.world_from_body);
+            let sum = match self.heading_mode {
+                HeadingMode::Peak => [0.0; 2],
+                HeadingMode::Step => self.yaw_sum,
+                HeadingMode::Stride => [
+                    self.yaw_sum[0] + self.prev_yaw_sum[0],
+                    self.yaw_sum[1] + self.prev_yaw_sum[1],
+                ],
+            };
+            self.prev_yaw_sum = std::mem::take(&mut self.yaw_sum);
+            // A mean of opposite yaws (no sample, or a half turn within the window) has no
+            // direction: the peak's yaw then.
+            if sum[0].hypot(sum[1]) > 1e-9 {
+                sum[1].atan2(sum[0])
+            } else {
+                peak
+            }
         };
         (self.x, self.y) = advance(self.x, self.y, step_length, heading);
         let step = Step {

@@ -80,7 +80,9 @@ fn straight_walk_counts_every_step_with_weinberg_length() {
 fn heading_follows_the_turn_and_positions_follow_eq3() {
     let yaw_rate = 0.2;
     let rec = walk(20.0, yaw_rate, 0.5, true);
-    let steps = run_pdr(&PdrConfig::default(), &rec).unwrap();
+    let mut config = PdrConfig::default();
+    config.heading.mode = crate::pdr::HeadingMode::Peak;
+    let steps = run_pdr(&config, &rec).unwrap();
     assert_eq!(steps.len(), expected_steps(20.0));
     let (mut x, mut y) = (0.0, 0.0);
     for s in &steps {
@@ -98,6 +100,42 @@ fn heading_follows_the_turn_and_positions_follow_eq3() {
         y += s.step_length * s.heading.sin();
         assert!((s.x - x).abs() < 1e-9 && (s.y - y).abs() < 1e-9);
     }
+}
+
+#[test]
+fn step_heading_is_the_mean_yaw_since_the_previous_step() {
+    let yaw_rate = 0.2;
+    let rec = walk(20.0, yaw_rate, 0.5, true);
+    let config = PdrConfig::default();
+    assert_eq!(config.heading.mode, crate::pdr::HeadingMode::Step);
+    let steps = run_pdr(&config, &rec).unwrap();
+    assert_eq!(steps.len(), expected_steps(20.0));
+    let (mut x, mut y) = (0.0, 0.0);
+    for (k, s) in steps.iter().enumerate() {
+        if k > 0 {
+            // Turning at a constant rate, the mean yaw over the samples of (t_{k-1}, t_k] is
+            // the yaw at the middle of the step (within a sample).
+            let expected = yaw_rate * 0.5 * (steps[k - 1].t + s.t);
+            let d = s.heading - expected;
+            assert!(
+                d.sin().hypot(1.0 - d.cos()) < yaw_rate / RATE + 1e-9,
+                "step {k}: {} vs {expected}",
+                s.heading
+            );
+        }
+        x += s.step_length * s.heading.cos();
+        y += s.step_length * s.heading.sin();
+        assert!((s.x - x).abs() < 1e-9 && (s.y - y).abs() < 1e-9);
+    }
+    // `peak` reads the yaw at the step time instead: half a step later than `step` here.
+    let mut peak = config;
+    peak.heading.mode = crate::pdr::HeadingMode::Peak;
+    let at_peak = run_pdr(&peak, &rec).unwrap();
+    let lag = at_peak[5].heading - steps[5].heading;
+    assert!(
+        (lag - yaw_rate * 0.5 * (steps[5].t - steps[4].t)).abs() < 2.0 * yaw_rate / RATE,
+        "{lag}"
+    );
 }
 
 #[test]
