@@ -106,7 +106,7 @@ fn fuse(w: &Walk, fixes: &[Fix], methods: &[Method]) -> Vec<MethodOutput> {
 }
 
 /// Asserted bound of the heading model's RMSE in figure 1 (the goal is 0.5 m).
-const FIG1_BOUND_M: f64 = 1.6;
+const FIG1_BOUND_M: f64 = 0.9;
 /// Asserted bound of the smoothed RMSE after resumption in figure 3 (goal 0.5 m).
 const FIG3_BOUND_M: f64 = 1.5;
 

@@ -14,7 +14,7 @@
 //! peak_window_s = 0.6        # s: sliding window of the local-maximum check
 //!
 //! [step_length]
-//! k = 0.4741                 # Weinberg K (eq. 2), m / (m/s²)^(1/4)
+//! k = 0.5208                 # Weinberg K (eq. 2), m / (m/s²)^(1/4)
 //! vertical_cutoff_hz = 3.0   # Hz: low-pass on the vertical acceleration of eq. 2
 //!
 //! [heading]
@@ -162,10 +162,14 @@ pub struct StepLengthConfig {
 }
 
 /// Weinberg K for humolire user 1 (186 cm, OnePlus A6010 in the hand), fitted with the other
-/// defaults by `reloc-pdr calibrate --imu ../shared/data/humolire/user1/weinberg_1f
-/// --reference ../shared/data/humolire/user1/weinberg_1f --out-config k.toml`
-/// (311 steps over the 218.94 m marker path, segment residual RMS 0.83 m).
-pub const DEFAULT_WEINBERG_K: f64 = 0.4741;
+/// defaults (`heading.mode = step`) by `reloc-pdr calibrate --fit similarity --imu
+/// ../shared/data/humolire/user1/weinberg_1f --reference ../shared/data/humolire/user1/weinberg_1f
+/// --out-config k.toml`: the scale of a trimmed 2-D similarity between PDR at the marker times and
+/// the markers (20 of 27 markers kept, residual RMS 0.88 m). The earlier length fit (0.4741)
+/// matched the polyline through the markers, which cuts the corners: with it the sim2 scale of
+/// PDR to the markers was 1.14 / 1.09 / 1.08 on square_2x / straight / weinberg_1f, with this K
+/// 1.041 / 0.991 / 0.983 (training figures: weinberg_1f is the calibration walk).
+pub const DEFAULT_WEINBERG_K: f64 = 0.5208;
 
 /// Default cut-off of the vertical-acceleration low-pass, Hz.
 pub const DEFAULT_VERTICAL_CUTOFF_HZ: f64 = 3.0;
