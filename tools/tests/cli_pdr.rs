@@ -204,8 +204,12 @@ fn humolire_walk_runs_and_calibration_reproduces_the_known_length() {
     ]));
     println!("{stdout}");
     let fitted = PdrConfig::load(&cfg).unwrap();
-    // The shipped default K is still the length fit on this walk.
-    assert!((fitted.step_length.k - PdrConfig::default().step_length.k).abs() < 1e-4);
+    // The shipped default K is the similarity fit on this walk (the fits are one pass: the
+    // step length is linear in K, so refitting from the default K gives it back).
+    assert!(
+        (similarity - PdrConfig::default().step_length.k).abs() < 1e-4,
+        "{similarity}"
+    );
     assert!(similarity > fitted.step_length.k, "{similarity}");
     let (out, tum) = (dir.path().join("traj.csv"), dir.path().join("traj.tum"));
     let output = reloc_pdr(&[

@@ -14,11 +14,11 @@
 //! peak_window_s = 0.6        # s: sliding window of the local-maximum check
 //!
 //! [step_length]
-//! k = 0.5208                 # Weinberg K (eq. 2), m / (m/s²)^(1/4)
+//! k = 0.5233                 # Weinberg K (eq. 2), m / (m/s²)^(1/4)
 //! vertical_cutoff_hz = 3.0   # Hz: low-pass on the vertical acceleration of eq. 2
 //!
 //! [heading]
-//! mode = "step"              # peak | step | stride: yaw at the peak, or mean over the step/stride
+//! mode = "peak"              # peak | step | stride: yaw at the peak, or mean over the step/stride
 //! ```
 //!
 //! The defaults are tuned on the shared data (humolire user 1 walks, Oxford step counter user 1
@@ -78,15 +78,18 @@ pub struct HeadingConfig {
     pub mode: HeadingMode,
 }
 
-/// `step` by default: measured on the three shared humolire walks of user 1 (training
-/// figures), fixes at every other marker, the heading model's RMSE at the other markers is
-/// 0.753 / 0.523 / 0.448 m (square_2x / straight / weinberg_1f) against 0.780 / 0.562 / 0.462 m
-/// with `peak`, and PDR's se2 RMSE 1.61 / 4.51 / 2.99 m against 1.60 / 4.52 / 3.06 m; `stride`
-/// lags a step behind at corners (square_2x 2.59 m).
+/// `peak` by default. Measured on the three shared humolire walks of user 1 (training figures,
+/// K 0.5208), fixes at every other marker: `step` lowers the heading model's RMSE at the other
+/// markers (0.742 / 0.521 / 0.448 m on square_2x / straight / weinberg_1f against 0.749 / 0.562 /
+/// 0.464 m) and after an outage of half of `weinberg_1f` (0.22 against 0.31 m), but after the same
+/// outage on `straight` the first correct fix is gated out and the error after resumption grows
+/// from 1.00 to 1.46 m (live 1.45 to 2.22 m); PDR's se2 RMSE is 0.98 / 4.15 / 2.54 m against
+/// 0.96 / 4.15 / 2.60 m. Not better on every figure, so not the default; `stride` lags a step
+/// behind at corners (square_2x 2.59 m with K 0.4741).
 impl Default for HeadingConfig {
     fn default() -> Self {
         Self {
-            mode: HeadingMode::Step,
+            mode: HeadingMode::Peak,
         }
     }
 }
@@ -162,14 +165,14 @@ pub struct StepLengthConfig {
 }
 
 /// Weinberg K for humolire user 1 (186 cm, OnePlus A6010 in the hand), fitted with the other
-/// defaults (`heading.mode = step`) by `reloc-pdr calibrate --fit similarity --imu
-/// ../shared/data/humolire/user1/weinberg_1f --reference ../shared/data/humolire/user1/weinberg_1f
-/// --out-config k.toml`: the scale of a trimmed 2-D similarity between PDR at the marker times and
-/// the markers (20 of 27 markers kept, residual RMS 0.88 m). The earlier length fit (0.4741)
-/// matched the polyline through the markers, which cuts the corners: with it the sim2 scale of
-/// PDR to the markers was 1.14 / 1.09 / 1.08 on square_2x / straight / weinberg_1f, with this K
-/// 1.041 / 0.991 / 0.983 (training figures: weinberg_1f is the calibration walk).
-pub const DEFAULT_WEINBERG_K: f64 = 0.5208;
+/// defaults by `reloc-pdr calibrate --fit similarity --imu ../shared/data/humolire/user1/weinberg_1f
+/// --reference ../shared/data/humolire/user1/weinberg_1f --out-config k.toml`: the scale of a
+/// trimmed 2-D similarity between PDR at the marker times and the markers (19 of 27 markers
+/// kept, residual RMS 0.77 m). The earlier length fit (0.4741) matched the polyline through the
+/// markers, which cuts the corners: with it the sim2 scale of PDR to all markers was 1.14 / 1.09
+/// / 1.08 on square_2x / straight / weinberg_1f, with this K 1.037 / 0.988 / 0.980 (training
+/// figures: weinberg_1f is the calibration walk; the trimmed fit drops its drifting end).
+pub const DEFAULT_WEINBERG_K: f64 = 0.5233;
 
 /// Default cut-off of the vertical-acceleration low-pass, Hz.
 pub const DEFAULT_VERTICAL_CUTOFF_HZ: f64 = 3.0;

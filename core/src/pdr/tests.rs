@@ -106,8 +106,9 @@ fn heading_follows_the_turn_and_positions_follow_eq3() {
 fn step_heading_is_the_mean_yaw_since_the_previous_step() {
     let yaw_rate = 0.2;
     let rec = walk(20.0, yaw_rate, 0.5, true);
-    let config = PdrConfig::default();
-    assert_eq!(config.heading.mode, crate::pdr::HeadingMode::Step);
+    let mut config = PdrConfig::default();
+    assert_eq!(config.heading.mode, crate::pdr::HeadingMode::Peak);
+    config.heading.mode = crate::pdr::HeadingMode::Step;
     let steps = run_pdr(&config, &rec).unwrap();
     assert_eq!(steps.len(), expected_steps(20.0));
     let (mut x, mut y) = (0.0, 0.0);
