@@ -79,7 +79,7 @@ pub struct HeadingConfig {
 }
 
 /// `peak` by default. Measured on the three shared humolire walks of user 1 (training figures,
-/// K 0.5208), fixes at every other marker: `step` lowers the heading model's RMSE at the other
+/// K 0.5208, the fit with `step`), fixes at every other marker: `step` lowers the heading model's RMSE at the other
 /// markers (0.742 / 0.521 / 0.448 m on square_2x / straight / weinberg_1f against 0.749 / 0.562 /
 /// 0.464 m) and after an outage of half of `weinberg_1f` (0.22 against 0.31 m), but after the same
 /// outage on `straight` the first correct fix is gated out and the error after resumption grows
