@@ -89,7 +89,7 @@ fn bench(c: &mut Criterion) {
     .expect("model opens");
     let fa = ex.extract_path(&images.join("01.jpg")).expect("extracts");
     let fb = ex.extract_path(&images.join("02.jpg")).expect("extracts");
-    for n in [4096, 1024] {
+    for n in [4096, 2048, 1024] {
         let (a, b) = (truncate(&fa, n), truncate(&fb, n));
         group.bench_function(format!("match_mutual_{}x{}", a.len(), b.len()), |bch| {
             bch.iter(|| black_box(match_features(&a, &b, &MatchConfig::XFEAT).expect("matches")))

@@ -35,13 +35,13 @@ fn tiny() -> Scene {
     Scene { _dir: dir, root }
 }
 
-/// Ignored for now (run with `--ignored`): on tiny seed 7 all 9 tags triangulate and gravity
-/// from the tag normals is 0.79 deg off, but the tag-edge scale is -8.1 % off (spread 9 %)
-/// where this test asks for 5 % (the issue's goal is 0.5 %): the export's pose noise (1 cm,
-/// 0.1 deg) under the 1.6-8.7 deg ray angles of forward motion biases the edge lengths. The
-/// `--tags` world fit after it has not been measured yet.
+/// Figures (tiny seed 7, 640 x 480; the export's focal length is 0.76 % short, its poses carry
+/// 1 cm / 0.1 deg per-frame noise and 5 cm / 0.3 deg drift): see the `println!`s. The
+/// `--tag-size` scale comes from single-view tag poses (`tags::pnp`) and inherits the
+/// export's focal error (PnP distances scale with the focal length), so it is asserted at 3 %;
+/// with `tags.csv` the scale comes from the whole route and is asserted at the issue's
+/// 0.5 %, the camera centres at its 5 cm.
 #[test]
-#[ignore = "tag-edge scale -8.1 % on tiny seed 7, goal < 5 %: open"]
 fn tags_give_scale_gravity_and_world_frame_of_the_colmap_export() {
     let scene = tiny();
     let root = &scene.root;
@@ -74,30 +74,29 @@ fn tags_give_scale_gravity_and_world_frame_of_the_colmap_export() {
     )
     .expect("tag frame");
     let err = report.errors_against(&truth);
-    let worst_tag = report
-        .scale
-        .tags
-        .iter()
-        .map(|t| t.relative_residual.abs())
-        .fold(0.0, f64::max);
+    let ss = report.sighting_scale.as_ref().expect("sighting scale");
     println!(
-        "tiny seed 7: {n_det} detections, {} tags triangulated ({} skipped), scale error \
-         {:+.3} % (spread {:.3} %, worst tag {:.3} %), gravity error {:.3} deg from {:?} \
-         (cameras alone {:?} deg off the tags)",
+        "tiny seed 7: {n_det} detections, {} tags triangulated ({} skipped); tag-size scale \
+         error {:+.3} % from {} sightings of {} tags ({} out, centre RMS {:.4} m; triangulated \
+         edges alone {:+.3} %), gravity error {:.3} deg from {:?} (cameras alone {:?} deg off \
+         the tags)",
         report.tags.len(),
         report.skipped.len(),
+        100.0 * err.tag_scale_error,
+        ss.inliers,
+        ss.tags,
+        ss.outliers,
+        ss.rms_m,
         100.0 * err.edge_scale_error,
-        100.0 * report.scale.relative_spread,
-        100.0 * worst_tag,
         err.gravity_error_deg,
         report.gravity.source,
         report.gravity.tags_vs_cameras_deg,
     );
-    assert!(report.tags.len() >= 4, "{} tags", report.tags.len());
+    assert!(ss.tags >= 3, "{} tags with sightings", ss.tags);
     assert!(
-        err.edge_scale_error.abs() < 0.05,
+        err.tag_scale_error.abs() < 0.03,
         "scale error {}",
-        err.edge_scale_error
+        err.tag_scale_error
     );
     assert!(
         err.gravity_error_deg < 2.0,
@@ -117,8 +116,8 @@ fn tags_give_scale_gravity_and_world_frame_of_the_colmap_export() {
         &TagFrameConfig::default(),
     )
     .expect("tag frame");
-    let fit = report.world_fit.as_ref().expect("fit");
-    let sim = fit.similarity();
+    let fit = report.sighting_fit.as_ref().expect("sighting fit");
+    let sim = report.surveyed_fit().expect("fit");
     let err = report.errors_against(&truth);
     // Camera centres through the fitted and the true transform.
     let mut sq = 0.0;
@@ -128,7 +127,7 @@ fn tags_give_scale_gravity_and_world_frame_of_the_colmap_export() {
     }
     let centre_rms = (sq / model.images.len() as f64).sqrt();
     println!(
-        "with tags.csv: {} tags matched, {} corners in, {} out, corner RMS {:.4} m (max \
+        "with tags.csv: {} tags matched, {} sightings in, {} out, tag centre RMS {:.4} m (max \
          {:.4} m), scale error {:+.3} %, gravity error {:.3} deg, camera centres vs the true \
          transform RMS {:.4} m",
         fit.tags_matched,
@@ -140,14 +139,14 @@ fn tags_give_scale_gravity_and_world_frame_of_the_colmap_export() {
         err.gravity_error_deg,
         centre_rms
     );
-    assert!(fit.rms_m < 0.05, "corner RMS {}", fit.rms_m);
+    assert!(fit.rms_m < 0.05, "tag centre RMS {}", fit.rms_m);
     assert!(
-        err.scale_error.abs() < 0.05,
+        err.scale_error.abs() < 0.005,
         "scale error {}",
         err.scale_error
     );
     assert!(err.gravity_error_deg < 2.0);
-    assert!(centre_rms < 0.10, "camera centre RMS {centre_rms}");
+    assert!(centre_rms < 0.05, "camera centre RMS {centre_rms}");
 
     // Covisibility of the export's tracks: neighbouring frames share the most points.
     let covis = Covisibility::from_reconstruction(&model);

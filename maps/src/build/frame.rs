@@ -92,10 +92,11 @@ pub fn recover_frame(
     let cameras: Vec<_> = model.images.values().map(|im| im.cam_from_world).collect();
     let report = estimate_tag_frame(&views, &cameras, &input.scale, &config.tag_frame)?;
     let wfc = Similarity::from_json(&report.world_from_colmap);
-    let gravity = report.world_fit.as_ref().map(|fit| {
+    let gravity = report.surveyed_fit().map(|fit| {
         let up = Vector3::from(report.gravity.up);
-        gravity_error_deg(&up, &Similarity::from_json(&fit.world_from_model))
+        gravity_error_deg(&up, &fit)
     });
+    let sighted: BTreeMap<u32, [[f64; 3]; 4]> = report.sighted_corners.iter().copied().collect();
     let sizes: BTreeMap<u32, (f64, f64)> = report
         .scale
         .tags
@@ -107,7 +108,9 @@ pub fn recover_frame(
         .iter()
         .filter_map(|t| {
             let &(size, residual) = sizes.get(&t.id)?;
-            let c = |k: usize| wfc.apply_point(&Point3::from(t.corners[k]));
+            // Corners from the single-view sightings when the tag has some (see tags::pnp).
+            let corners = sighted.get(&t.id).copied().unwrap_or(t.corners);
+            let c = |k: usize| wfc.apply_point(&Point3::from(corners[k]));
             Some(TagRecord {
                 tag_id: t.id,
                 size,

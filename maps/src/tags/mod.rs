@@ -7,6 +7,7 @@
 
 pub mod detect;
 pub mod frame;
+pub mod pnp;
 pub mod reference;
 pub mod triangulate;
 
@@ -27,6 +28,10 @@ pub use frame::{
     estimate_gravity, estimate_scale, fit_world_from_model, gravity_error_deg, rotation_up_to_z,
     CornerResidual, GravityEstimate, GravitySource, ScaleEstimate, TagScale, WorldFit,
     WorldFitConfig,
+};
+pub use pnp::{
+    fit_world_from_sightings, scale_from_sightings, sightings, SightingConfig, SightingScale,
+    SightingWorldFit, TagSighting,
 };
 pub use reference::{read_tag_reference, ReferenceTag, TAG_REFERENCE_HEADER};
 pub use triangulate::{
@@ -49,6 +54,8 @@ pub struct TagFrameConfig {
     pub triangulation: TriangulationConfig,
     /// World fit.
     pub world_fit: WorldFitConfig,
+    /// Single-view (PnP) sightings: the scale and world fit used when there are enough.
+    pub sightings: SightingConfig,
 }
 
 /// Everything the tags say about a model.
@@ -58,14 +65,26 @@ pub struct TagFrameReport {
     pub tags: Vec<TriangulatedTag>,
     /// Tags left out and why.
     pub skipped: Vec<SkippedTag>,
-    /// Scale from tag edges.
+    /// Scale from the triangulated tag edges (kept for comparison; used only when the
+    /// sightings give no scale).
     pub scale: ScaleEstimate,
+    /// Scale from single-view sightings ([`pnp`]), when two sightings of a tag agree.
+    #[serde(default)]
+    pub sighting_scale: Option<SightingScale>,
+    /// The fit on surveyed tags from single-view sightings, with `--tags` (what
+    /// `world_from_colmap` is when present).
+    #[serde(default)]
+    pub sighting_fit: Option<SightingWorldFit>,
+    /// Per tag with sightings, its corners (detector order, model frame): the mean over its
+    /// sightings at the final scale.
+    #[serde(default)]
+    pub sighted_corners: Vec<(u32, [[f64; 3]; 4])>,
     /// Gravity in the model frame.
     pub gravity: GravityEstimate,
-    /// The fit on surveyed tags, with `--tags`.
+    /// The fit of the triangulated corners on surveyed tags, with `--tags`.
     pub world_fit: Option<WorldFit>,
-    /// `world_from_colmap`: the world fit when there is one, else scale × (up onto +z), no
-    /// translation.
+    /// `world_from_colmap`: with `--tags` the sighting fit (else the corner fit); with
+    /// `--tag-size` the scale (sightings, else edges) × (up onto +z), no translation.
     pub world_from_colmap: SimilarityJson,
 }
 
@@ -78,6 +97,22 @@ impl TagFrameReport {
             * Vector3::z()
     }
 
+    /// The tag-size scale used: from the sightings when there are, else from the edges.
+    pub fn metres_per_unit(&self) -> f64 {
+        self.sighting_scale
+            .as_ref()
+            .map_or(self.scale.metres_per_unit, |s| s.metres_per_unit)
+    }
+
+    /// The similarity into the surveyed frame (`--tags`): the sighting fit, else the corner
+    /// fit.
+    pub fn surveyed_fit(&self) -> Option<Similarity> {
+        self.sighting_fit
+            .as_ref()
+            .map(SightingWorldFit::similarity)
+            .or_else(|| self.world_fit.as_ref().map(WorldFit::similarity))
+    }
+
     /// Errors against a known `world_from_colmap` (synthetic scenes): relative scale error
     /// (of the reported transform and of the tag-edge estimate) and gravity error in degrees.
     pub fn errors_against(&self, truth: &Similarity) -> FrameErrors {
@@ -85,6 +120,7 @@ impl TagFrameReport {
         FrameErrors {
             scale_error: sim.scale / truth.scale - 1.0,
             edge_scale_error: self.scale.metres_per_unit / truth.scale - 1.0,
+            tag_scale_error: self.metres_per_unit() / truth.scale - 1.0,
             gravity_error_deg: gravity_error_deg(&self.up_in_model(), truth),
         }
     }
@@ -97,6 +133,8 @@ pub struct FrameErrors {
     pub scale_error: f64,
     /// `scale / true − 1` of the tag-edge estimate.
     pub edge_scale_error: f64,
+    /// `scale / true − 1` of the tag-size scale used ([`TagFrameReport::metres_per_unit`]).
+    pub tag_scale_error: f64,
     /// Angle between estimated and true up, degrees.
     pub gravity_error_deg: f64,
 }
@@ -201,36 +239,94 @@ pub fn estimate_tag_frame(
             skipped.len()
         )));
     }
-    let scale = match input {
-        TagScaleInput::Size(s) => estimate_scale(&tags, |_| Some(*s))?,
-        TagScaleInput::Reference(r) => {
-            estimate_scale(&tags, |id| r.iter().find(|t| t.id == id).map(|t| t.size_m))?
+    let size_of = |id: u32| match input {
+        TagScaleInput::Size(s) => Some(*s),
+        TagScaleInput::Reference(r) => r.iter().find(|t| t.id == id).map(|t| t.size_m),
+    };
+    let scale = estimate_scale(&tags, size_of)?;
+    let seen = pnp::sightings(views, size_of, &config.sightings)?;
+    let sighting_scale = match pnp::scale_from_sightings(&seen, &config.sightings) {
+        Ok(s) => Some(s),
+        Err(e) => {
+            tracing::warn!("{e}; the scale comes from the triangulated tag edges");
+            None
         }
     };
-    let gravity = estimate_gravity(&tags, cameras)?;
-    let world_fit = match input {
-        TagScaleInput::Reference(r) => Some(fit_world_from_model(&tags, r, &config.world_fit)?),
-        TagScaleInput::Size(_) => None,
+    // Gravity: tag normals from the sightings where a tag has them (a single view's normal
+    // is within a few degrees; the triangulated one can be far off), else triangulated.
+    let normals = pnp::sighting_normals(&seen);
+    let tags_for_gravity: Vec<TriangulatedTag> = tags
+        .iter()
+        .map(|t| {
+            let mut t = t.clone();
+            if let Some(n) = normals.get(&t.id) {
+                t.normal = [n.x, n.y, n.z];
+            }
+            t
+        })
+        .collect();
+    let gravity = estimate_gravity(&tags_for_gravity, cameras)?;
+    let (world_fit, sighting_fit) = match input {
+        TagScaleInput::Reference(r) => {
+            let corner_fit = fit_world_from_model(&tags, r, &config.world_fit);
+            let u = 1.0
+                / sighting_scale
+                    .as_ref()
+                    .map_or(scale.metres_per_unit, |s| s.metres_per_unit);
+            let sighting_fit = match pnp::fit_world_from_sightings(&seen, r, u, &config.sightings) {
+                Ok(f) => Some(f),
+                Err(e) => {
+                    tracing::warn!("{e}; the world frame comes from the triangulated corners");
+                    None
+                }
+            };
+            match (corner_fit, sighting_fit) {
+                (Err(e), None) => return Err(e),
+                (c, f) => (c.ok(), f),
+            }
+        }
+        TagScaleInput::Size(_) => (None, None),
     };
-    let world_from_colmap = match &world_fit {
-        Some(f) => f.world_from_model,
-        None => Similarity::new(
-            scale.metres_per_unit,
+    let metres_per_unit = sighting_scale
+        .as_ref()
+        .map_or(scale.metres_per_unit, |s| s.metres_per_unit);
+    let world_from_colmap = match (&sighting_fit, &world_fit) {
+        (Some(f), _) => f.world_from_model,
+        (None, Some(f)) => f.world_from_model,
+        (None, None) => Similarity::new(
+            metres_per_unit,
             rotation_up_to_z(&gravity.up_vector()),
             Vector3::zeros(),
         )
         .to_json(),
     };
+    let units_per_metre = 1.0 / Similarity::from_json(&world_from_colmap).scale;
+    let mut sums: BTreeMap<u32, ([Vector3<f64>; 4], usize)> = BTreeMap::new();
+    for x in &seen {
+        let e = sums.entry(x.id).or_insert(([Vector3::zeros(); 4], 0));
+        for (k, c) in e.0.iter_mut().enumerate() {
+            *c += x.corner(k, units_per_metre).coords;
+        }
+        e.1 += 1;
+    }
+    let sighted_corners = sums
+        .into_iter()
+        .map(|(id, (c, n))| (id, c.map(|v| (v / n as f64).into())))
+        .collect();
     tracing::info!(
         tags = tags.len(),
         skipped = skipped.len(),
-        scale = scale.metres_per_unit,
+        sightings = seen.len(),
+        scale = metres_per_unit,
         "tag frame"
     );
     Ok(TagFrameReport {
         tags,
         skipped,
         scale,
+        sighting_scale,
+        sighting_fit,
+        sighted_corners,
         gravity,
         world_fit,
         world_from_colmap,

@@ -64,7 +64,18 @@ pub struct Args {
     /// Parallel feature extractors (default: rayon's thread count, i.e. the cores).
     #[arg(long)]
     workers: Option<usize>,
+    /// Keypoints kept per image (the matching cost grows with its square).
+    #[arg(long, default_value_t = DEFAULT_MAX_KEYPOINTS)]
+    max_keypoints: usize,
+    /// Partners matched per database image (the most covisible, or the nearest).
+    #[arg(long, default_value_t = DEFAULT_PAIRS_PER_IMAGE)]
+    pairs_per_image: usize,
 }
+
+/// Default `--max-keypoints` (see docs/ARCHITECTURE.md, "build-map speed").
+pub const DEFAULT_MAX_KEYPOINTS: usize = 2048;
+/// Default `--pairs-per-image`.
+pub const DEFAULT_PAIRS_PER_IMAGE: usize = 10;
 
 /// One progress bar per stage.
 struct Bars {
@@ -122,6 +133,10 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         (None, false) => Work::Merge(args.merge.clone()),
         (None, true) => Work::OneShot,
     };
+    if args.max_keypoints == 0 || args.pairs_per_image == 0 {
+        bail!("--max-keypoints and --pairs-per-image must be at least 1");
+    }
+    config.pairs.per_image = args.pairs_per_image;
     if args.f16 {
         config.descriptor_type = DescriptorType::F16;
     }
@@ -141,6 +156,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     let mut extractor = ExtractorConfig::new(kind);
     extractor.model = args.feature_model.clone();
     extractor.intra_threads = 1;
+    extractor.decoder.max_keypoints = Some(args.max_keypoints);
     let workers = args
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
