@@ -284,8 +284,10 @@ fn tiny_scenario_map_is_metric_and_shards_equal_one_shot() {
         map.meta().gravity_error_deg
     );
     assert!(stats.points3d > 5000, "{} points", stats.points3d);
-    assert!(scale_error.abs() < 0.02, "scale error {scale_error}");
-    assert!(rms < 0.10, "camera-centre RMS {rms} m");
+    // The goals: scale within 0.5 %, camera centres within 5 cm of the truth (tiny
+    // seed 7: +0.006 %, 0.038 m, the export's own drift included).
+    assert!(scale_error.abs() < 0.005, "scale error {scale_error}");
+    assert!(rms < 0.05, "camera-centre RMS {rms} m");
 
     let info = reloc(&["map-info", one.to_str().expect("utf8"), "--json"]);
     assert!(info.status.success());

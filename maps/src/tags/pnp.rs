@@ -90,7 +90,7 @@ pub fn tag_pose_in_view(
     view: &TagView,
     size_m: f64,
 ) -> Result<Option<(Matrix3<f64>, Vector3<f64>)>> {
-    if !(size_m > 0.0) || view.corners.iter().flatten().any(|v| !v.is_finite()) {
+    if size_m.is_nan() || size_m <= 0.0 || view.corners.iter().flatten().any(|v| !v.is_finite()) {
         return Ok(None);
     }
     let h = size_m / 2.0;
@@ -178,7 +178,7 @@ pub fn sightings(
                     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt() * v.focal_px
                 })
                 .fold(f64::INFINITY, f64::min);
-            if !(min_side_px >= config.min_side_px) {
+            if min_side_px.is_nan() || min_side_px < config.min_side_px {
                 continue;
             }
             let Some((cam_from_tag, t)) = tag_pose_in_view(v, size)? else {
@@ -294,7 +294,7 @@ pub fn scale_from_sightings(s: &[TagSighting], config: &SightingConfig) -> Resul
     let mut u = 0.0;
     for round in 0..3 {
         let (num, den) = scale_sums(s, &used, None);
-        if !(den > 0.0) || !(-num / den > 0.0) {
+        if den.is_nan() || den <= 0.0 || (-num / den).is_nan() || -num / den <= 0.0 {
             return Err(Error::Config(format!(
                 "tag scale: no tag seen well (black square >= {} px) from two places ({} sightings)",
                 config.min_side_px,
