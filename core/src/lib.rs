@@ -13,6 +13,7 @@ pub mod geometry;
 pub mod imu;
 pub mod io;
 pub mod pdr;
+pub mod relocalization;
 pub mod retrieval;
 pub mod shared_data;
 pub mod trajectory;

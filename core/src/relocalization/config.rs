@@ -1,0 +1,118 @@
+//! [`RelocConfig`]: the settings of one relocalizer, with their ranges.
+
+use crate::features::MatchConfig;
+use crate::{Error, Result};
+
+/// PnP RANSAC settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PnpConfig {
+    /// Largest reprojection error of an inlier, pixels (at the query image's resolution).
+    pub max_error_px: f64,
+    /// RANSAC iterations (OpenCV's cap; it stops earlier at `confidence`).
+    pub iterations: i32,
+    /// RANSAC confidence.
+    pub confidence: f64,
+    /// Fewest 2-D/3-D correspondences PnP is tried on.
+    pub min_correspondences: usize,
+    /// A pose is returned only with at least this many inliers after refinement.
+    pub min_inliers: u32,
+}
+
+impl Default for PnpConfig {
+    fn default() -> Self {
+        Self {
+            max_error_px: 8.0,
+            iterations: 1000,
+            confidence: 0.9999,
+            min_correspondences: 12,
+            min_inliers: 12,
+        }
+    }
+}
+
+/// The check of a PnP pose against the database cameras that support it (perceptual aliasing):
+/// the query camera must be near the cluster image with the most inliers, and look the same way.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AliasingCheck {
+    /// Largest distance between the query camera centre and the supporting image's, metres.
+    pub max_distance_m: f64,
+    /// Largest angle between the two viewing directions, degrees.
+    pub max_angle_deg: f64,
+}
+
+impl Default for AliasingCheck {
+    fn default() -> Self {
+        Self {
+            max_distance_m: 8.0,
+            max_angle_deg: 60.0,
+        }
+    }
+}
+
+/// Settings of a [`super::Relocalizer`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RelocConfig {
+    /// Database images retrieved by global descriptor (the paper's k; default 10).
+    pub top_k: usize,
+    /// Largest scene cluster (the retrieved image and its covisible images; default 20).
+    pub max_cluster: usize,
+    /// Covisible images sharing fewer 3-D points than this stay out of a cluster.
+    pub min_shared_points: u32,
+    /// Matching preset; `None` uses the map's feature preset ([`MatchConfig::preset`]).
+    pub matching: Option<MatchConfig>,
+    /// PnP.
+    pub pnp: PnpConfig,
+    /// Stop trying clusters once a pose has this many inliers.
+    pub early_stop_inliers: u32,
+    /// The aliasing check; `None` turns it off.
+    pub aliasing: Option<AliasingCheck>,
+}
+
+impl Default for RelocConfig {
+    fn default() -> Self {
+        Self {
+            top_k: 10,
+            max_cluster: 20,
+            min_shared_points: 1,
+            matching: None,
+            pnp: PnpConfig::default(),
+            early_stop_inliers: 150,
+            aliasing: Some(AliasingCheck::default()),
+        }
+    }
+}
+
+impl RelocConfig {
+    /// Checks the ranges.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the field.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: &str| Err(Error::Config(format!("relocalization: {m}")));
+        if self.top_k == 0 {
+            return bad("top_k must be at least 1");
+        }
+        if self.max_cluster == 0 {
+            return bad("max_cluster must be at least 1");
+        }
+        let p = &self.pnp;
+        if !(p.max_error_px > 0.0 && p.max_error_px.is_finite()) {
+            return bad("pnp.max_error_px must be positive");
+        }
+        if p.iterations < 1 || !(p.confidence > 0.0 && p.confidence < 1.0) {
+            return bad("pnp needs iterations >= 1 and 0 < confidence < 1");
+        }
+        if p.min_correspondences < 4 {
+            return bad("pnp.min_correspondences must be at least 4");
+        }
+        if let Some(a) = &self.aliasing {
+            if !(a.max_distance_m > 0.0 && a.max_angle_deg > 0.0) {
+                return bad("aliasing check needs positive max_distance_m and max_angle_deg");
+            }
+        }
+        if let Some(m) = &self.matching {
+            m.validate()?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,205 @@
+//! [`LocalizationMap`]: everything a query is localized against, in memory. The core crate
+//! cannot read the map store (the store lives in `reloc-pdr-maps`), so the maps crate fills this
+//! type (`Map::localization_map`) and tests can build one by hand.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use super::camera::QueryCamera;
+use crate::features::{Features, FeatureKind, Keypoint};
+use crate::retrieval::{GlobalIndex, Vocabulary};
+use crate::{Error, Result};
+
+/// One database image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DbImage {
+    /// Image id of the map.
+    pub image_id: u32,
+    /// File name.
+    pub name: String,
+    /// Its camera.
+    pub camera: QueryCamera,
+    /// Pose: map-frame points into the camera frame.
+    pub cam_from_world: Isometry3<f64>,
+    /// Local features (keypoints in pixels, COLMAP convention; descriptors L2-normalised).
+    pub features: Features,
+    /// Per keypoint, the index into [`LocalizationMap::points`] of its 3-D point.
+    pub point_of_keypoint: Vec<Option<u32>>,
+}
+
+impl DbImage {
+    /// Camera centre in the map frame.
+    pub fn centre(&self) -> Point3<f64> {
+        self.cam_from_world.inverse() * Point3::origin()
+    }
+
+    /// Viewing direction (camera +z) in the map frame, unit.
+    pub fn view_direction(&self) -> Vector3<f64> {
+        self.cam_from_world.rotation.inverse() * Vector3::z()
+    }
+}
+
+/// The identity of the feature model a map was built with.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FeatureModelId {
+    /// Backend name (`xfeat`, `superpoint`).
+    pub name: String,
+    /// sha256 of the weights file.
+    pub sha256: String,
+}
+
+/// A map for relocalization.
+#[derive(Debug, Clone)]
+pub struct LocalizationMap {
+    /// Feature model the database features come from (queries must use the same).
+    pub feature_model: FeatureModelId,
+    /// The backend of that model.
+    pub feature_kind: FeatureKind,
+    /// Database images, in the map's id order.
+    pub images: Vec<DbImage>,
+    /// 3-D points, map frame.
+    pub points: Vec<Point3<f64>>,
+    /// The VLAD vocabulary of the map's global descriptors.
+    pub vocabulary: Vocabulary,
+    /// Global descriptors, row `i` for `images[i]`.
+    pub global: GlobalIndex,
+    /// Per image, `(other image index, shared 3-D points)`, most shared first.
+    pub covisibility: Vec<Vec<(usize, u32)>>,
+}
+
+impl LocalizationMap {
+    /// Checks that the parts agree: one global descriptor and one covisibility list per image,
+    /// one 3-D point slot per keypoint, point indices in range, descriptor dimensions equal to
+    /// the vocabulary's, the feature kind's name equal to the model's.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the first disagreement.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Config(format!("localization map: {m}")));
+        if self.images.is_empty() {
+            return bad("no database images".into());
+        }
+        if self.feature_kind.name() != self.feature_model.name {
+            return bad(format!(
+                "feature kind {} but model `{}`",
+                self.feature_kind, self.feature_model.name
+            ));
+        }
+        if self.global.len() != self.images.len() || self.covisibility.len() != self.images.len()
+        {
+            return bad(format!(
+                "{} images, {} global descriptors, {} covisibility lists",
+                self.images.len(),
+                self.global.len(),
+                self.covisibility.len()
+            ));
+        }
+        if self.global.dim() != self.vocabulary.k * self.vocabulary.dim {
+            return bad(format!(
+                "global descriptors of {} values, vocabulary of {} x {}",
+                self.global.dim(),
+                self.vocabulary.k,
+                self.vocabulary.dim
+            ));
+        }
+        for (i, im) in self.images.iter().enumerate() {
+            let f = &im.features;
+            if f.dim != self.vocabulary.dim && !f.keypoints.is_empty() {
+                return bad(format!(
+                    "image {}: {}-D descriptors, vocabulary {}-D",
+                    im.name, f.dim, self.vocabulary.dim
+                ));
+            }
+            if f.descriptors.len() != f.keypoints.len() * f.dim
+                || im.point_of_keypoint.len() != f.keypoints.len()
+            {
+                return bad(format!("image {}: feature arrays of unequal length", im.name));
+            }
+            if im
+                .point_of_keypoint
+                .iter()
+                .flatten()
+                .any(|&p| p as usize >= self.points.len())
+            {
+                return bad(format!("image {}: 3-D point index out of range", im.name));
+            }
+            if self.covisibility[i].iter().any(|&(j, _)| j >= self.images.len()) {
+                return bad(format!("image {}: covisible image out of range", im.name));
+            }
+        }
+        Ok(())
+    }
+
+    /// Index of the image with this name.
+    pub fn image_by_name(&self, name: &str) -> Option<usize> {
+        self.images.iter().position(|im| im.name == name)
+    }
+
+    /// A copy of this map without image `index` (its keypoints' 3-D points stay, observed by
+    /// the other images): for leave-one-out tests of real photos.
+    ///
+    /// # Errors
+    /// [`Error::Config`] for an index out of range or a map of one image.
+    pub fn without_image(&self, index: usize) -> Result<Self> {
+        if index >= self.images.len() || self.images.len() < 2 {
+            return Err(Error::Config(format!(
+                "cannot leave image {index} out of a map of {} images",
+                self.images.len()
+            )));
+        }
+        let mut images = self.images.clone();
+        images.remove(index);
+        let remap = |j: usize| if j > index { j - 1 } else { j };
+        let covisibility = self
+            .covisibility
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| *i != index)
+            .map(|(_, l)| {
+                l.iter()
+                    .filter(|(j, _)| *j != index)
+                    .map(|&(j, c)| (remap(j), c))
+                    .collect()
+            })
+            .collect();
+        let vectors: Vec<Vec<f32>> = (0..self.global.len())
+            .filter(|i| *i != index)
+            .map(|i| self.global.vector(i).to_vec())
+            .collect();
+        let global = GlobalIndex::new(self.global.dim(), &vectors)?;
+        Ok(Self {
+            feature_model: self.feature_model.clone(),
+            feature_kind: self.feature_kind,
+            images,
+            points: self.points.clone(),
+            vocabulary: self.vocabulary.clone(),
+            global,
+            covisibility,
+        })
+    }
+}
+
+/// Builds [`Features`] from stored keypoint coordinates, scores and descriptors of an image of
+/// `size = (width, height)` pixels.
+pub fn features_from_parts(
+    keypoints: &[[f32; 2]],
+    scores: &[f32],
+    descriptors: Vec<f32>,
+    dim: usize,
+    size: (usize, usize),
+) -> Features {
+    Features {
+        keypoints: keypoints
+            .iter()
+            .zip(scores.iter().copied().chain(std::iter::repeat(0.0)))
+            .map(|(k, score)| Keypoint {
+                x: k[0],
+                y: k[1],
+                score,
+            })
+            .collect(),
+        descriptors,
+        dim,
+        width: size.0,
+        height: size.1,
+    }
+}

@@ -1,0 +1,430 @@
+//! [`Relocalizer`]: one query photo against a [`LocalizationMap`], the steps of the paper's
+//! section III-B (after hloc's `localize_sfm`):
+//!
+//! 1. local features with the map's own model (another model is refused) and the VLAD
+//!    global descriptor over the map's vocabulary;
+//! 2. the top-k database images by cosine similarity (with a [`PositionPrior`], only among the
+//!    images whose camera centre is within its radius);
+//! 3. scene clusters of the retrieved images ([`scene_clusters`]), largest first;
+//! 4. per cluster, matching of the query against each cluster image (the map's feature preset,
+//!    [`crate::features::matching`]; only the database keypoints that have a 3-D point take
+//!    part) and 2-D/3-D correspondences without duplicate (query keypoint, 3-D point) pairs;
+//! 5. PnP RANSAC + refinement ([`solve_pnp`]); the pose of most inliers wins, and the search
+//!    stops once a pose passes `early_stop_inliers`;
+//! 6. the perceptual-aliasing check ([`AliasingCheck`]): the query camera must be near the
+//!    cluster image that supports the pose with the most inliers and look the same way; a pose
+//!    that fails is reported as rejected, not returned.
+
+use std::collections::{HashMap, HashSet};
+use std::sync::Arc;
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use rayon::prelude::*;
+
+use super::camera::QueryCamera;
+use super::cluster::{scene_clusters, Cluster};
+use super::config::RelocConfig;
+use super::map::LocalizationMap;
+use super::pnp::solve_pnp;
+use super::prior::{CentreIndex, PositionPrior};
+use crate::features::matching::match_descriptors;
+use crate::features::{Extractor, Features, GrayImage, LocalFeatures, MatchConfig};
+use crate::fusion::observations::camera_yaw;
+use crate::fusion::Fix;
+use crate::retrieval::{select_top, vlad};
+use crate::{Error, Result};
+
+/// Wall time of each stage of one query, milliseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct StageTimes {
+    /// Local features (network + decoding).
+    pub features_ms: f64,
+    /// Global descriptor (VLAD).
+    pub global_ms: f64,
+    /// Retrieval and clustering.
+    pub retrieval_ms: f64,
+    /// Descriptor matching, all clusters tried.
+    pub matching_ms: f64,
+    /// PnP RANSAC and refinement, all clusters tried.
+    pub pnp_ms: f64,
+    /// The whole query.
+    pub total_ms: f64,
+}
+
+/// A localized query.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QueryPose {
+    /// Map-frame points into the camera frame (COLMAP's convention).
+    pub cam_from_world: Isometry3<f64>,
+    /// PnP inliers after refinement.
+    pub inliers: u32,
+    /// Image id of the retrieved image the winning cluster grew from.
+    pub cluster_image: u32,
+    /// Images in that cluster.
+    pub cluster_size: usize,
+    /// Retrieval rank of `cluster_image` (0 = most similar).
+    pub retrieval_rank: usize,
+    /// Image id of the cluster image with the most inliers.
+    pub support_image: u32,
+    /// Distance from the query camera centre to the support image's, metres.
+    pub support_distance_m: f64,
+    /// Angle between the query's and the support image's viewing directions, degrees.
+    pub support_angle_deg: f64,
+}
+
+impl QueryPose {
+    /// Camera centre in the map frame.
+    pub fn centre(&self) -> Point3<f64> {
+        self.cam_from_world.inverse() * Point3::origin()
+    }
+
+    /// The fix fusion consumes, at time `t` (IMU clock).
+    pub fn to_fix(&self, t: f64) -> Fix {
+        let c = self.centre();
+        Fix {
+            t,
+            x: c.x,
+            y: c.y,
+            camera_yaw: camera_yaw(&self.cam_from_world.rotation.inverse()),
+            inliers: self.inliers,
+        }
+    }
+}
+
+/// One cluster tried.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClusterTrial {
+    /// Image id of its seed.
+    pub seed_image: u32,
+    /// Images in it.
+    pub size: usize,
+    /// 2-D/3-D correspondences.
+    pub correspondences: usize,
+    /// PnP inliers (0 when PnP found nothing).
+    pub inliers: u32,
+    /// The pose failed the aliasing check.
+    pub rejected_by_aliasing: bool,
+}
+
+/// Everything about one query.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct QueryOutcome {
+    /// The pose, when one passed every check.
+    pub pose: Option<QueryPose>,
+    /// The best pose the aliasing check rejected (for diagnostics and the wrong-place rate).
+    pub rejected: Option<QueryPose>,
+    /// Stage times.
+    pub times: StageTimes,
+    /// Query keypoints.
+    pub keypoints: usize,
+    /// Retrieved image ids, best first.
+    pub retrieved: Vec<u32>,
+    /// Database images the prior allowed (`None` without prior).
+    pub prior_candidates: Option<usize>,
+    /// Clusters tried, in order.
+    pub clusters: Vec<ClusterTrial>,
+}
+
+/// Per database image: the descriptors of its triangulated keypoints and their 3-D points.
+#[derive(Debug)]
+struct Triangulated {
+    descriptors: Vec<f32>,
+    points: Vec<u32>,
+}
+
+/// A relocalizer over one map, shared by threads (`&self`; each thread brings its extractor).
+#[derive(Debug)]
+pub struct Relocalizer {
+    map: Arc<LocalizationMap>,
+    config: RelocConfig,
+    matching: MatchConfig,
+    centres: CentreIndex,
+    triangulated: Vec<Triangulated>,
+}
+
+impl Relocalizer {
+    /// A relocalizer over `map`.
+    ///
+    /// # Errors
+    /// [`Error::Config`] for an inconsistent map or a bad configuration.
+    pub fn new(map: Arc<LocalizationMap>, config: RelocConfig) -> Result<Self> {
+        map.validate()?;
+        config.validate()?;
+        let centres: Vec<[f64; 2]> = map
+            .images
+            .iter()
+            .map(|im| {
+                let c = im.centre();
+                [c.x, c.y]
+            })
+            .collect();
+        let centres = CentreIndex::new(&centres)?;
+        let triangulated = map
+            .images
+            .iter()
+            .map(|im| {
+                let dim = im.features.dim;
+                let mut descriptors = Vec::new();
+                let mut points = Vec::new();
+                for (k, p) in im.point_of_keypoint.iter().enumerate() {
+                    if let Some(p) = p {
+                        descriptors.extend_from_slice(&im.features.descriptors[k * dim..(k + 1) * dim]);
+                        points.push(*p);
+                    }
+                }
+                Triangulated {
+                    descriptors,
+                    points,
+                }
+            })
+            .collect();
+        let matching = config
+            .matching
+            .unwrap_or_else(|| MatchConfig::preset(map.feature_kind));
+        Ok(Self {
+            map,
+            config,
+            matching,
+            centres,
+            triangulated,
+        })
+    }
+
+    /// The map.
+    pub fn map(&self) -> &Arc<LocalizationMap> {
+        &self.map
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &RelocConfig {
+        &self.config
+    }
+
+    /// Refuses an extractor whose model is not the map's (name and sha256).
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming both models.
+    pub fn check_extractor(&self, extractor: &Extractor) -> Result<()> {
+        let m = extractor.model();
+        let want = &self.map.feature_model;
+        if m.name != want.name || m.sha256 != want.sha256 {
+            return Err(Error::Config(format!(
+                "the map was built with feature model `{}` (sha256 {}), the query extractor runs \
+                 `{}` (sha256 {}, {}): use the map's model",
+                want.name,
+                want.sha256,
+                m.name,
+                m.sha256,
+                m.path.display()
+            )));
+        }
+        Ok(())
+    }
+
+    /// Localizes one photo; `extractor` is the caller's (one per thread) and must run the map's
+    /// model. `camera` is the photo's calibration (scaled when the photo has another size).
+    ///
+    /// # Errors
+    /// Another feature model, a failing network or OpenCV call, a bad prior.
+    pub fn localize(
+        &self,
+        extractor: &mut Extractor,
+        image: &GrayImage,
+        camera: &QueryCamera,
+        prior: Option<&PositionPrior>,
+    ) -> Result<QueryOutcome> {
+        self.check_extractor(extractor)?;
+        let start = Instant::now();
+        let features = extractor.extract(image)?;
+        let features_ms = ms(start);
+        let camera = camera.scaled_to(image.width() as u32, image.height() as u32);
+        let mut out = self.localize_features(&features, &camera, prior)?;
+        out.times.features_ms = features_ms;
+        out.times.total_ms = ms(start);
+        Ok(out)
+    }
+
+    /// Steps 2-6 on features already extracted (with the map's model; the caller vouches).
+    ///
+    /// # Errors
+    /// A bad prior, descriptors of another dimension, a failing OpenCV call.
+    pub fn localize_features(
+        &self,
+        features: &Features,
+        camera: &QueryCamera,
+        prior: Option<&PositionPrior>,
+    ) -> Result<QueryOutcome> {
+        let start = Instant::now();
+        let map = &*self.map;
+        camera.validate()?;
+        let mut out = QueryOutcome {
+            keypoints: features.keypoints.len(),
+            ..QueryOutcome::default()
+        };
+        let t = Instant::now();
+        let g = vlad(&map.vocabulary, &features.descriptors)?;
+        out.times.global_ms = ms(t);
+
+        let t = Instant::now();
+        let scores = map.global.scores(&g)?;
+        let retrieved: Vec<usize> = match prior {
+            None => select_top(&scores, self.config.top_k, None)
+                .iter()
+                .map(|h| h.index)
+                .collect(),
+            Some(p) => {
+                p.validate()?;
+                let allowed = self.centres.within(p);
+                out.prior_candidates = Some(allowed.len());
+                let sub: Vec<f32> = allowed.iter().map(|&i| scores[i]).collect();
+                select_top(&sub, self.config.top_k, None)
+                    .iter()
+                    .map(|h| allowed[h.index])
+                    .collect()
+            }
+        };
+        out.retrieved = retrieved.iter().map(|&i| map.images[i].image_id).collect();
+        let clusters = scene_clusters(
+            &retrieved,
+            &map.covisibility,
+            self.config.max_cluster,
+            self.config.min_shared_points,
+        );
+        out.times.retrieval_ms = ms(t);
+
+        let query_kp: Vec<[f64; 2]> = features
+            .keypoints
+            .iter()
+            .map(|k| [f64::from(k.x), f64::from(k.y)])
+            .collect();
+        let mut cache: HashMap<usize, Vec<(usize, u32)>> = HashMap::new();
+        let mut best: Option<(QueryPose, bool)> = None;
+        let mut best_rejected: Option<QueryPose> = None;
+        for cluster in &clusters {
+            let t = Instant::now();
+            let todo: Vec<usize> = cluster
+                .images
+                .iter()
+                .copied()
+                .filter(|i| !cache.contains_key(i))
+                .collect();
+            let matched: Vec<(usize, Vec<(usize, u32)>)> = todo
+                .par_iter()
+                .map(|&i| self.match_image(features, i).map(|m| (i, m)))
+                .collect::<Result<_>>()?;
+            cache.extend(matched);
+            // 2-D/3-D correspondences, each (query keypoint, 3-D point) once; the first
+            // cluster image that gave it is remembered for the support count.
+            let mut seen = HashSet::new();
+            let mut world = Vec::new();
+            let mut image = Vec::new();
+            let mut source = Vec::new();
+            for &i in &cluster.images {
+                for &(a, p) in cache.get(&i).map_or(&[][..], |v| v.as_slice()) {
+                    if seen.insert((a, p)) {
+                        world.push(map.points[p as usize]);
+                        image.push(query_kp[a]);
+                        source.push(i);
+                    }
+                }
+            }
+            out.times.matching_ms += ms(t);
+            let t = Instant::now();
+            let pnp = solve_pnp(&world, &image, camera, &self.config.pnp)?;
+            out.times.pnp_ms += ms(t);
+            let mut trial = ClusterTrial {
+                seed_image: map.images[cluster.seed].image_id,
+                size: cluster.images.len(),
+                correspondences: world.len(),
+                inliers: 0,
+                rejected_by_aliasing: false,
+            };
+            if let Some(pnp) = pnp {
+                let pose = self.describe(cluster, &pnp.cam_from_world, &pnp.inliers, &source);
+                trial.inliers = pose.inliers;
+                let passes = self.passes_aliasing(&pose);
+                trial.rejected_by_aliasing = !passes;
+                if passes {
+                    if best.as_ref().is_none_or(|(b, _)| pose.inliers > b.inliers) {
+                        best = Some((pose, true));
+                    }
+                } else if best_rejected
+                    .as_ref()
+                    .is_none_or(|b| pose.inliers > b.inliers)
+                {
+                    best_rejected = Some(pose);
+                }
+            }
+            out.clusters.push(trial);
+            if best
+                .as_ref()
+                .is_some_and(|(b, _)| b.inliers >= self.config.early_stop_inliers)
+            {
+                break;
+            }
+        }
+        out.pose = best.map(|(p, _)| p);
+        // A rejected pose is only of interest when it beat the accepted one.
+        out.rejected = best_rejected.filter(|r| out.pose.as_ref().is_none_or(|p| r.inliers > p.inliers));
+        out.times.total_ms = ms(start);
+        Ok(out)
+    }
+
+    /// Matches of the query against database image `i`: `(query keypoint, 3-D point index)`.
+    fn match_image(&self, features: &Features, i: usize) -> Result<Vec<(usize, u32)>> {
+        let tri = &self.triangulated[i];
+        if tri.points.is_empty() || features.keypoints.is_empty() {
+            return Ok(Vec::new());
+        }
+        let dim = self.map.images[i].features.dim;
+        if features.dim != dim {
+            return Err(Error::Config(format!(
+                "query descriptors are {}-D, the map's {dim}-D",
+                features.dim
+            )));
+        }
+        let m = match_descriptors(&features.descriptors, &tri.descriptors, dim, &self.matching)?;
+        Ok(m.iter().map(|m| (m.a, tri.points[m.b])).collect())
+    }
+
+    fn describe(
+        &self,
+        cluster: &Cluster,
+        pose: &Isometry3<f64>,
+        inliers: &[usize],
+        source: &[usize],
+    ) -> QueryPose {
+        let mut per_image: HashMap<usize, u32> = HashMap::new();
+        for &k in inliers {
+            *per_image.entry(source[k]).or_default() += 1;
+        }
+        let support = per_image
+            .iter()
+            .max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(a.0)))
+            .map_or(cluster.seed, |(i, _)| *i);
+        let db = &self.map.images[support];
+        let centre = pose.inverse() * Point3::origin();
+        let view = pose.rotation.inverse() * Vector3::z();
+        QueryPose {
+            cam_from_world: *pose,
+            inliers: inliers.len() as u32,
+            cluster_image: self.map.images[cluster.seed].image_id,
+            cluster_size: cluster.images.len(),
+            retrieval_rank: cluster.retrieval_rank,
+            support_image: db.image_id,
+            support_distance_m: (centre - db.centre()).norm(),
+            support_angle_deg: view.angle(&db.view_direction()).to_degrees(),
+        }
+    }
+
+    fn passes_aliasing(&self, pose: &QueryPose) -> bool {
+        self.config.aliasing.is_none_or(|a| {
+            pose.support_distance_m <= a.max_distance_m && pose.support_angle_deg <= a.max_angle_deg
+        })
+    }
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
