@@ -8,6 +8,7 @@ pub mod associate;
 pub mod error;
 pub mod estimate;
 pub mod evaluate;
+pub mod localization;
 pub mod metrics;
 pub mod plot;
 pub mod reference;

@@ -34,6 +34,10 @@ enum Command {
     BuildMap(cmd::build_map::Args),
     /// Show what a map holds.
     MapInfo(cmd::map_info::Args),
+    /// Relocalize query photos against a map (hloc results format, per-query log).
+    Localize(cmd::localize::Args),
+    /// Recall of localization results against ground truth.
+    EvalLoc(cmd::eval_loc::Args),
 }
 
 fn main() -> ExitCode {
@@ -47,6 +51,8 @@ fn main() -> ExitCode {
         Command::Simulate(args) => cmd::simulate::execute(args),
         Command::BuildMap(args) => cmd::build_map::execute(args),
         Command::MapInfo(args) => cmd::map_info::execute(args),
+        Command::Localize(args) => cmd::localize::execute(args),
+        Command::EvalLoc(args) => cmd::eval_loc::execute(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -8,22 +8,28 @@
 //! - [`cluster`]: scene clusters of the retrieved images.
 //! - [`pnp`]: OpenCV PnP RANSAC (AP3P) + LM refinement.
 //! - [`relocalizer`]: [`Relocalizer::localize`], the whole query.
+//! - [`queries`]: query lists (folder, `images.csv`, hloc lists) and `camera.json`.
+//! - [`batch`]: many queries on worker threads, the per-query CSV log.
 //! - [`results`]: hloc's results file (`name qw qx qy qz tx ty tz`).
 
+pub mod batch;
 pub mod camera;
 pub mod cluster;
 pub mod config;
 pub mod map;
 pub mod pnp;
 pub mod prior;
+pub mod queries;
 pub mod relocalizer;
 pub mod results;
 
+pub use batch::{localize_all, median_p90, write_log, BatchQuery};
 pub use camera::{read_queries_with_intrinsics, QueryCamera};
 pub use cluster::{scene_clusters, Cluster};
 pub use config::{AliasingCheck, PnpConfig, RelocConfig};
 pub use map::{features_from_parts, DbImage, FeatureModelId, LocalizationMap};
 pub use pnp::{solve_pnp, PnpPose};
 pub use prior::{CentreIndex, PositionPrior};
+pub use queries::{read_clock_offset, read_query_list, QuerySpec};
 pub use relocalizer::{ClusterTrial, QueryOutcome, QueryPose, Relocalizer, StageTimes};
 pub use results::{read_results, write_results, LocalizedImage};

@@ -12,6 +12,7 @@
 //! schema is in [`schema`] and docs/FORMATS.md.
 
 mod blob;
+mod localization;
 mod read;
 pub mod schema;
 mod write;
@@ -22,6 +23,7 @@ use serde::{Deserialize, Serialize};
 use reloc_pdr_core::geometry::Similarity;
 
 pub use blob::{f16_to_f32, f32_to_f16};
+pub use localization::query_camera;
 pub use read::{Map, MapStats};
 pub use write::MapWriter;
 

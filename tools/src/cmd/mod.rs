@@ -2,7 +2,9 @@
 pub mod build_map;
 pub mod calibrate;
 pub mod eval;
+pub mod eval_loc;
 pub mod fuse;
+pub mod localize;
 pub mod map_info;
 pub mod run;
 pub mod simulate;

@@ -1,0 +1,141 @@
+//! `reloc-pdr eval-loc`: recall of a localization results file against ground truth
+//! (`reloc_pdr_eval::localization`) at (0.25 m, 2°), (0.5 m, 5°), (5 m, 10°), and the
+//! wrong-place count (localized more than 5 m off).
+
+use std::path::PathBuf;
+
+use anyhow::bail;
+
+use reloc_pdr_core::relocalization::read_results;
+use reloc_pdr_eval::localization::{
+    colmap_truth, map_to_world, pose_errors, recall, simulation_truth, WRONG_PLACE_M,
+};
+use reloc_pdr_maps::store::Map;
+
+/// Arguments of `reloc-pdr eval-loc`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Results file of `localize` (hloc format).
+    #[arg(long)]
+    results: PathBuf,
+    /// A simulated scenario folder: truth from `query/groundtruth.tum`, `query/images.csv`,
+    /// `query/camera.json` and `scenario.json`.
+    #[arg(long, conflicts_with = "colmap")]
+    scenario: Option<PathBuf>,
+    /// A COLMAP model whose image poses are the truth (names as in the results).
+    #[arg(long)]
+    colmap: Option<PathBuf>,
+    /// The map: with --colmap, the model is moved into the map frame by its world_from_colmap;
+    /// with --scenario and --align-map, its database cameras give the map-to-world fit.
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// With --scenario: fit map frame -> world on the map's database cameras against
+    /// `mapping/groundtruth.tum` (for maps whose tag frame is off); needs --map.
+    #[arg(long)]
+    align_map: bool,
+    /// Print the errors of every query.
+    #[arg(long)]
+    per_query: bool,
+    /// Also write the report as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// Runs the command.
+pub fn execute(args: Args) -> anyhow::Result<()> {
+    let results = read_results(&args.results)?;
+    let map = args.map.as_deref().map(Map::open).transpose()?;
+    let (truth, align) = match (&args.scenario, &args.colmap) {
+        (Some(dir), None) => {
+            let truth = simulation_truth(
+                &dir.join("query/images.csv"),
+                &dir.join("query/groundtruth.tum"),
+                &dir.join("scenario.json"),
+                None,
+            )?;
+            let align = if args.align_map {
+                let Some(map) = &map else {
+                    bail!("--align-map needs --map");
+                };
+                let centres: Vec<_> = map
+                    .images()?
+                    .into_iter()
+                    .map(|im| (im.name, im.cam_from_world))
+                    .collect();
+                let s = map_to_world(&centres, &dir.join("mapping/groundtruth.tum"))?;
+                println!(
+                    "map -> world fit on the database cameras: scale {:.4}, yaw {:.2} deg",
+                    s.scale,
+                    s.yaw_deg()
+                );
+                Some(s)
+            } else {
+                None
+            };
+            (truth, align)
+        }
+        (None, Some(dir)) => {
+            let wfc = map.as_ref().map(|m| m.meta().world_from_colmap);
+            (colmap_truth(dir, wfc.as_ref())?, None)
+        }
+        _ => bail!("give --scenario DIR or --colmap MODEL"),
+    };
+    let n = if args.scenario.is_some() {
+        // Every listed photo with truth counts, localized or not; the results file only has
+        // the localized ones, so the denominator is the queries that `localize` was given:
+        // its log beside the results.
+        let log = args.results.with_file_name(format!(
+            "{}_log.csv",
+            args.results
+                .file_stem()
+                .map_or_else(|| "poses".into(), |s| s.to_string_lossy().into_owned())
+        ));
+        count_log_rows(&log).unwrap_or(truth.len())
+    } else {
+        count_log_rows(&args.results.with_file_name(format!(
+            "{}_log.csv",
+            args.results
+                .file_stem()
+                .map_or_else(|| "poses".into(), |s| s.to_string_lossy().into_owned())
+        )))
+        .unwrap_or(results.len())
+    };
+    let errors = pose_errors(&results, &truth, align.as_ref());
+    let report = recall(errors, n);
+    println!(
+        "{}: {} of {} queries localized; median error {:.3} m, {:.2} deg",
+        args.results.display(),
+        report.localized,
+        report.queries,
+        report.median_position_m,
+        report.median_rotation_deg
+    );
+    for (m, d, f) in &report.recall {
+        println!("  recall ({m} m, {d} deg): {:.1} %", 100.0 * f);
+    }
+    println!(
+        "  wrong place (> {WRONG_PLACE_M} m): {} ({:.1} % of queries)",
+        report.wrong_place,
+        100.0 * report.wrong_place as f64 / report.queries.max(1) as f64
+    );
+    if args.per_query {
+        for e in &report.errors {
+            println!("  {} {:.3} m {:.2} deg", e.name, e.position_m, e.rotation_deg);
+        }
+    }
+    if let Some(p) = &args.json {
+        let text = serde_json::to_string_pretty(&report)?;
+        reloc_pdr_core::io::write_atomic(p, |w| {
+            use std::io::Write;
+            w.write_all(text.as_bytes())
+                .map_err(|e| reloc_pdr_core::Error::io(p, e))
+        })?;
+    }
+    Ok(())
+}
+
+/// Rows of a `localize` log (queries given), when the log exists.
+fn count_log_rows(path: &std::path::Path) -> Option<usize> {
+    let text = std::fs::read_to_string(path).ok()?;
+    Some(text.lines().skip(1).filter(|l| !l.trim().is_empty()).count())
+}

@@ -1,0 +1,234 @@
+//! `reloc-pdr localize`: relocalize query photos against a map
+//! (`reloc_pdr_core::relocalization`), writing hloc's results file, a per-query CSV log beside
+//! it and, with `--observations`, the fusion's observations file.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{bail, Context};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use reloc_pdr_core::features::ExtractorConfig;
+use reloc_pdr_core::fusion::observations::write_observations;
+use reloc_pdr_core::relocalization::{
+    localize_all, median_p90, read_clock_offset, read_query_list, write_log, write_results,
+    BatchQuery, LocalizedImage, PositionPrior, QueryCamera, RelocConfig, Relocalizer,
+};
+use reloc_pdr_core::trajectory::read_tum;
+use reloc_pdr_eval::localization::interpolate;
+use reloc_pdr_maps::store::{query_camera, Map};
+
+/// Arguments of `reloc-pdr localize`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The map (built by `build-map`).
+    #[arg(long)]
+    map: PathBuf,
+    /// Query photos: a folder, `simulate`'s `images.csv` (`t,file`), or an hloc list
+    /// (`queries.txt`: a name per line, or `name MODEL W H PARAMS...`).
+    #[arg(long)]
+    images: PathBuf,
+    /// Folder the listed names are relative to (default: the list's folder).
+    #[arg(long)]
+    image_root: Option<PathBuf>,
+    /// Results file (hloc: `name qw qx qy qz tx ty tz`, cam_from_world). The per-query log is
+    /// written beside it as `<stem>_log.csv`.
+    #[arg(long)]
+    out: PathBuf,
+    /// Intrinsics of every query, `MODEL,W,H,PARAMS` (default: the map's camera).
+    #[arg(long, conflicts_with = "intrinsics")]
+    camera: Option<String>,
+    /// Per-query intrinsics, hloc's `queries_with_intrinsics.txt` (`name MODEL W H PARAMS...`).
+    #[arg(long)]
+    intrinsics: Option<PathBuf>,
+    /// Also write the fusion's observations CSV (needs times: `--images images.csv`).
+    #[arg(long)]
+    observations: Option<PathBuf>,
+    /// `camera.json` with `clock_offset_s` (IMU time = images.csv t − offset); default: the
+    /// one beside images.csv, else an offset of 0.
+    #[arg(long)]
+    camera_json: Option<PathBuf>,
+    /// Position prior from a TUM trajectory in the map frame (e.g. a fused run), read at each
+    /// photo's IMU time: retrieval only among database images within --prior-radius.
+    #[arg(long)]
+    prior: Option<PathBuf>,
+    /// Radius of the prior, metres.
+    #[arg(long, default_value_t = 5.0)]
+    prior_radius: f64,
+    /// Database images retrieved per query.
+    #[arg(long, default_value_t = 10)]
+    top_k: usize,
+    /// Largest scene cluster.
+    #[arg(long, default_value_t = 20)]
+    max_cluster: usize,
+    /// Turn off the perceptual-aliasing check (pose vs. the supporting database camera).
+    #[arg(long)]
+    no_aliasing_check: bool,
+    /// Aliasing check: largest distance to the supporting database camera, metres.
+    #[arg(long, default_value_t = 8.0)]
+    alias_distance: f64,
+    /// Aliasing check: largest viewing-direction angle to it, degrees.
+    #[arg(long, default_value_t = 60.0)]
+    alias_angle: f64,
+    /// Localize only every N-th listed photo.
+    #[arg(long, default_value_t = 1)]
+    every: usize,
+    /// Worker threads (each runs its own feature network).
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// The local-feature ONNX model (default: .deps/models/<map's feature>.onnx).
+    #[arg(long)]
+    feature_model: Option<PathBuf>,
+}
+
+fn log_path(out: &Path) -> PathBuf {
+    let stem = out
+        .file_stem()
+        .map_or_else(|| "poses".into(), |s| s.to_string_lossy().into_owned());
+    out.with_file_name(format!("{stem}_log.csv"))
+}
+
+/// Runs the command.
+pub fn execute(args: Args) -> anyhow::Result<()> {
+    if args.every == 0 || args.threads == 0 {
+        bail!("--every and --threads must be at least 1");
+    }
+    let map = Map::open(&args.map)?;
+    let lmap = map
+        .localization_map()
+        .with_context(|| format!("loading {}", args.map.display()))?;
+    let map_camera = match map.cameras()?.as_slice() {
+        [c] => Some(query_camera(c)?),
+        _ => None,
+    };
+    let kind = lmap.feature_kind;
+    let mut config = RelocConfig {
+        top_k: args.top_k,
+        max_cluster: args.max_cluster,
+        ..RelocConfig::default()
+    };
+    if args.no_aliasing_check {
+        config.aliasing = None;
+    } else if let Some(a) = config.aliasing.as_mut() {
+        a.max_distance_m = args.alias_distance;
+        a.max_angle_deg = args.alias_angle;
+    }
+    let reloc = Relocalizer::new(Arc::new(lmap), config)?;
+
+    let list = read_query_list(&args.images, args.image_root.as_deref())?;
+    let list: Vec<_> = list.into_iter().step_by(args.every).collect();
+    let all_camera = args.camera.as_deref().map(QueryCamera::parse_spec).transpose()?;
+    let per_image = match &args.intrinsics {
+        Some(p) => Some(reloc_pdr_core::relocalization::read_queries_with_intrinsics(p)?),
+        None => None,
+    };
+    let has_times = list.iter().all(|q| q.t.is_some());
+    let offset = match (&args.camera_json, args.images.with_file_name("camera.json")) {
+        (Some(p), _) => read_clock_offset(p)?,
+        (None, beside) if has_times && beside.is_file() => read_clock_offset(&beside)?,
+        _ => 0.0,
+    };
+    if (args.observations.is_some() || args.prior.is_some()) && !has_times {
+        bail!(
+            "--observations and --prior need photo times: give --images as an images.csv (t,file)"
+        );
+    }
+    let prior_traj = args.prior.as_deref().map(read_tum).transpose()?;
+    let mut queries = Vec::with_capacity(list.len());
+    for spec in list {
+        let camera = if let Some(c) = spec.camera {
+            c
+        } else if let Some(pi) = &per_image {
+            pi.iter()
+                .find(|(n, _)| *n == spec.name)
+                .map(|(_, c)| *c)
+                .with_context(|| format!("{} is not in --intrinsics", spec.name))?
+        } else if let Some(c) = all_camera.or(map_camera) {
+            c
+        } else {
+            bail!("the map has several cameras: give --camera or --intrinsics");
+        };
+        let prior = match (&prior_traj, spec.t) {
+            (Some(traj), Some(t)) => interpolate(traj, t - offset).map(|p| PositionPrior {
+                x: p.translation.vector.x,
+                y: p.translation.vector.y,
+                radius: args.prior_radius,
+            }),
+            _ => None,
+        };
+        queries.push(BatchQuery {
+            spec,
+            camera,
+            prior,
+        });
+    }
+
+    let mut extractor = ExtractorConfig::new(kind);
+    extractor.model = args.feature_model.clone();
+    extractor.intra_threads = (2 / args.threads).max(1);
+    let bar = ProgressBar::new(queries.len() as u64);
+    if let Ok(style) =
+        ProgressStyle::with_template("localize [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}")
+    {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    let started = std::time::Instant::now();
+    let outcomes = localize_all(&reloc, &extractor, &queries, args.threads, &|_| bar.inc(1))?;
+    bar.finish_and_clear();
+    let wall = started.elapsed().as_secs_f64();
+
+    let results: Vec<LocalizedImage> = queries
+        .iter()
+        .zip(&outcomes)
+        .filter_map(|(q, o)| {
+            o.pose.as_ref().map(|p| LocalizedImage {
+                name: q.spec.name.clone(),
+                cam_from_world: p.cam_from_world,
+            })
+        })
+        .collect();
+    write_results(&args.out, &results)?;
+    let log = log_path(&args.out);
+    write_log(&log, &queries, &outcomes)?;
+    if let Some(obs) = &args.observations {
+        let mut fixes: Vec<_> = queries
+            .iter()
+            .zip(&outcomes)
+            .filter_map(|(q, o)| Some(o.pose.as_ref()?.to_fix(q.spec.t? - offset)))
+            .collect();
+        fixes.sort_by(|a, b| a.t.total_cmp(&b.t));
+        write_observations(obs, &fixes)?;
+        println!("{}: {} fixes", obs.display(), fixes.len());
+    }
+
+    let n = queries.len();
+    let rejected = outcomes
+        .iter()
+        .filter(|o| o.pose.is_none() && o.rejected.is_some())
+        .count();
+    println!(
+        "{}: {} of {} queries localized ({} more rejected by the aliasing check), log {}",
+        args.out.display(),
+        results.len(),
+        n,
+        rejected,
+        log.display()
+    );
+    let stage = |name: &str, f: &dyn Fn(&reloc_pdr_core::relocalization::StageTimes) -> f64| {
+        let v: Vec<f64> = outcomes.iter().map(|o| f(&o.times)).collect();
+        let (m, p) = median_p90(&v);
+        println!("  {name:<10} median {m:7.1} ms  p90 {p:7.1} ms");
+    };
+    stage("features", &|t| t.features_ms);
+    stage("global", &|t| t.global_ms);
+    stage("retrieval", &|t| t.retrieval_ms);
+    stage("matching", &|t| t.matching_ms);
+    stage("pnp", &|t| t.pnp_ms);
+    stage("total", &|t| t.total_ms);
+    println!(
+        "  wall {wall:.1} s for {n} queries ({:.1} queries/s, {} threads)",
+        n as f64 / wall.max(1e-9),
+        args.threads
+    );
+    Ok(())
+}
