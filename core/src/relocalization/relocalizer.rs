@@ -356,6 +356,14 @@ impl Relocalizer {
                     best_rejected = Some(pose);
                 }
             }
+            tracing::debug!(
+                seed = trial.seed_image,
+                size = trial.size,
+                correspondences = trial.correspondences,
+                inliers = trial.inliers,
+                rejected = trial.rejected_by_aliasing,
+                "cluster tried"
+            );
             out.clusters.push(trial);
             if best
                 .as_ref()
