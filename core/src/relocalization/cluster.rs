@@ -44,7 +44,7 @@ pub fn scene_clusters(
         });
     }
     // Stable: equal sizes keep retrieval order.
-    clusters.sort_by(|a, b| b.images.len().cmp(&a.images.len()));
+    clusters.sort_by_key(|c| std::cmp::Reverse(c.images.len()));
     clusters
 }
 

@@ -31,7 +31,8 @@ impl Default for PnpConfig {
 }
 
 /// The check of a PnP pose against the database cameras that support it (perceptual aliasing):
-/// the query camera must be near the cluster image with the most inliers, and look the same way.
+/// the query camera must be near one of the cluster images that support it (at least 10 % of
+/// the inliers) and look the same way.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AliasingCheck {
     /// Largest distance between the query camera centre and the supporting image's, metres.

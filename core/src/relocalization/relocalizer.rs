@@ -11,11 +11,11 @@
 //!    part) and 2-D/3-D correspondences without duplicate (query keypoint, 3-D point) pairs;
 //! 5. PnP RANSAC + refinement ([`solve_pnp`]); the pose of most inliers wins, and the search
 //!    stops once a pose passes `early_stop_inliers`;
-//! 6. the perceptual-aliasing check ([`AliasingCheck`]): the query camera must be near the
-//!    cluster image that supports the pose with the most inliers and look the same way; a pose
-//!    that fails is reported as rejected, not returned.
+//! 6. the perceptual-aliasing check ([`AliasingCheck`]): the query camera must be near one of
+//!    the cluster images that support the pose (at least 10 % of its inliers) and look the same
+//!    way; a pose that fails is reported as rejected, not returned.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -169,7 +169,8 @@ impl Relocalizer {
                 let mut points = Vec::new();
                 for (k, p) in im.point_of_keypoint.iter().enumerate() {
                     if let Some(p) = p {
-                        descriptors.extend_from_slice(&im.features.descriptors[k * dim..(k + 1) * dim]);
+                        descriptors
+                            .extend_from_slice(&im.features.descriptors[k * dim..(k + 1) * dim]);
                         points.push(*p);
                     }
                 }
@@ -314,18 +315,22 @@ impl Relocalizer {
                 .map(|&i| self.match_image(features, i).map(|m| (i, m)))
                 .collect::<Result<_>>()?;
             cache.extend(matched);
-            // 2-D/3-D correspondences, each (query keypoint, 3-D point) once; the first
-            // cluster image that gave it is remembered for the support count.
-            let mut seen = HashSet::new();
+            // 2-D/3-D correspondences, each (query keypoint, 3-D point) once; every cluster
+            // image that gave it is remembered for the support count.
+            let mut seen: HashMap<(usize, u32), usize> = HashMap::new();
             let mut world = Vec::new();
             let mut image = Vec::new();
-            let mut source = Vec::new();
+            let mut source: Vec<Vec<usize>> = Vec::new();
             for &i in &cluster.images {
                 for &(a, p) in cache.get(&i).map_or(&[][..], |v| v.as_slice()) {
-                    if seen.insert((a, p)) {
-                        world.push(map.points[p as usize]);
-                        image.push(query_kp[a]);
-                        source.push(i);
+                    match seen.get(&(a, p)) {
+                        Some(&k) => source[k].push(i),
+                        None => {
+                            seen.insert((a, p), world.len());
+                            world.push(map.points[p as usize]);
+                            image.push(query_kp[a]);
+                            source.push(vec![i]);
+                        }
                     }
                 }
             }
@@ -341,9 +346,9 @@ impl Relocalizer {
                 rejected_by_aliasing: false,
             };
             if let Some(pnp) = pnp {
-                let pose = self.describe(cluster, &pnp.cam_from_world, &pnp.inliers, &source);
+                let (pose, passes) =
+                    self.describe(cluster, &pnp.cam_from_world, &pnp.inliers, &source);
                 trial.inliers = pose.inliers;
-                let passes = self.passes_aliasing(&pose);
                 trial.rejected_by_aliasing = !passes;
                 if passes {
                     if best.as_ref().is_none_or(|(b, _)| pose.inliers > b.inliers) {
@@ -374,7 +379,8 @@ impl Relocalizer {
         }
         out.pose = best.map(|(p, _)| p);
         // A rejected pose is only of interest when it beat the accepted one.
-        out.rejected = best_rejected.filter(|r| out.pose.as_ref().is_none_or(|p| r.inliers > p.inliers));
+        out.rejected =
+            best_rejected.filter(|r| out.pose.as_ref().is_none_or(|p| r.inliers > p.inliers));
         out.times.total_ms = ms(start);
         Ok(out)
     }
@@ -396,40 +402,69 @@ impl Relocalizer {
         Ok(m.iter().map(|m| (m.a, tri.points[m.b])).collect())
     }
 
+    /// The pose with its support: among the cluster images that gave at least
+    /// `max(min_inliers, 10 %)` of the inliers (most inliers first), the first that passes the
+    /// aliasing check (near the query camera, looking the same way); when none does, the one
+    /// with the most inliers, and `false`.
     fn describe(
         &self,
         cluster: &Cluster,
         pose: &Isometry3<f64>,
         inliers: &[usize],
-        source: &[usize],
-    ) -> QueryPose {
+        source: &[Vec<usize>],
+    ) -> (QueryPose, bool) {
         let mut per_image: HashMap<usize, u32> = HashMap::new();
         for &k in inliers {
-            *per_image.entry(source[k]).or_default() += 1;
+            for &i in &source[k] {
+                *per_image.entry(i).or_default() += 1;
+            }
         }
-        let support = per_image
-            .iter()
-            .max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(a.0)))
-            .map_or(cluster.seed, |(i, _)| *i);
-        let db = &self.map.images[support];
+        let mut support: Vec<(usize, u32)> = per_image.into_iter().collect();
+        support.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+        let floor = self
+            .config
+            .pnp
+            .min_inliers
+            .max(inliers.len() as u32 / 10)
+            .min(support.first().map_or(0, |s| s.1));
         let centre = pose.inverse() * Point3::origin();
         let view = pose.rotation.inverse() * Vector3::z();
-        QueryPose {
-            cam_from_world: *pose,
-            inliers: inliers.len() as u32,
-            cluster_image: self.map.images[cluster.seed].image_id,
-            cluster_size: cluster.images.len(),
-            retrieval_rank: cluster.retrieval_rank,
-            support_image: db.image_id,
-            support_distance_m: (centre - db.centre()).norm(),
-            support_angle_deg: view.angle(&db.view_direction()).to_degrees(),
-        }
-    }
-
-    fn passes_aliasing(&self, pose: &QueryPose) -> bool {
-        self.config.aliasing.is_none_or(|a| {
-            pose.support_distance_m <= a.max_distance_m && pose.support_angle_deg <= a.max_angle_deg
-        })
+        let measure = |i: usize| {
+            let db = &self.map.images[i];
+            (
+                (centre - db.centre()).norm(),
+                view.angle(&db.view_direction()).to_degrees(),
+            )
+        };
+        let passes = |(d, a): (f64, f64)| {
+            self.config
+                .aliasing
+                .is_none_or(|c| d <= c.max_distance_m && a <= c.max_angle_deg)
+        };
+        let candidates: Vec<usize> = support
+            .iter()
+            .filter(|s| s.1 >= floor)
+            .map(|s| s.0)
+            .collect();
+        let chosen = candidates.iter().copied().find(|&i| passes(measure(i)));
+        let (idx, ok) = match chosen {
+            Some(i) => (i, true),
+            None => (candidates.first().copied().unwrap_or(cluster.seed), false),
+        };
+        let (d, a) = measure(idx);
+        (
+            QueryPose {
+                cam_from_world: *pose,
+                inliers: inliers.len() as u32,
+                cluster_image: self.map.images[cluster.seed].image_id,
+                cluster_size: cluster.images.len(),
+                retrieval_rank: cluster.retrieval_rank,
+                support_image: self.map.images[idx].image_id,
+                support_distance_m: d,
+                support_angle_deg: a,
+            },
+            ok,
+        )
     }
 }
 
