@@ -157,3 +157,107 @@ impl Map {
         Ok(map)
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
+
+    use reloc_pdr_core::geometry::Similarity;
+    use reloc_pdr_core::retrieval::Vocabulary;
+
+    use super::super::*;
+    use super::VOCABULARY_BLOB;
+    use crate::colmap::{Camera, CameraModel};
+
+    fn write(path: &std::path::Path, with_vocabulary: bool) {
+        let mut w = MapWriter::create(path, DescriptorType::F32).unwrap();
+        w.set_meta(&MapMeta {
+            kind: StoreKind::Map,
+            feature_model: ModelId {
+                name: "xfeat".into(),
+                sha256: "ab".repeat(32),
+            },
+            descriptor_dim: 3,
+            global_model: Some(ModelId {
+                name: "vlad-k2".into(),
+                sha256: "cd".repeat(32),
+            }),
+            world_from_colmap: Similarity::identity(),
+            scale_known: false,
+            gravity_error_deg: None,
+            build: serde_json::json!({}),
+        })
+        .unwrap();
+        w.add_camera(&Camera {
+            camera_id: 1,
+            model: CameraModel::SimpleRadial,
+            width: 640,
+            height: 480,
+            params: vec![500.0, 320.0, 240.0, -0.03],
+        })
+        .unwrap();
+        for id in 1..=2u32 {
+            w.add_image(&ImageRecord {
+                image_id: id,
+                name: format!("{id:05}.png"),
+                camera_id: 1,
+                cam_from_world: Isometry3::from_parts(
+                    Translation3::new(0.5 * f64::from(id), 0.0, 1.0),
+                    UnitQuaternion::identity(),
+                ),
+            })
+            .unwrap();
+            w.add_features(
+                id,
+                &ImageFeatures {
+                    keypoints: vec![[10.5, 20.5], [30.25, 40.0], [1.0, 2.0]],
+                    scores: vec![0.9, 0.5, 0.1],
+                    descriptors: vec![1.0, 0.0, 0.0, 0.0, 0.6, 0.8, 0.0, 0.0, 1.0],
+                    dim: 3,
+                },
+            )
+            .unwrap();
+            w.add_global_descriptor(id, &[f64::from(id) as f32, 0.5, 0.0, 0.0, 0.1, 0.2])
+                .unwrap();
+        }
+        w.add_point(&PointRecord {
+            point3d_id: 1,
+            xyz: Point3::new(1.0, 2.0, 3.0),
+            rgb: [0, 0, 0],
+            error: 0.5,
+            track: vec![
+                Observation { image_id: 1, keypoint_idx: 1 },
+                Observation { image_id: 2, keypoint_idx: 0 },
+            ],
+        })
+        .unwrap();
+        w.add_covisibility(1, 2, 1).unwrap();
+        if with_vocabulary {
+            let v = Vocabulary { k: 2, dim: 3, seed: 1, centers: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0] };
+            w.add_blob(VOCABULARY_BLOB, &v.to_bytes()).unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn loads_everything_relocalization_needs() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.db");
+        write(&p, true);
+        let lm = Map::open(&p).unwrap().localization_map().unwrap();
+        assert_eq!(lm.images.len(), 2);
+        assert_eq!(lm.images[0].point_of_keypoint, vec![None, Some(0), None]);
+        assert_eq!(lm.images[1].point_of_keypoint, vec![Some(0), None, None]);
+        assert_eq!(lm.points, vec![Point3::new(1.0, 2.0, 3.0)]);
+        assert_eq!(lm.covisibility[0], vec![(1, 1)]);
+        assert_eq!(lm.images[0].camera.dist, [-0.03, 0.0, 0.0, 0.0]);
+        assert_eq!(lm.global.len(), 2);
+        assert_eq!(lm.feature_model.sha256, "ab".repeat(32));
+
+        let p2 = dir.path().join("novocab.db");
+        write(&p2, false);
+        let msg = Map::open(&p2).unwrap().localization_map().unwrap_err().to_string();
+        assert!(msg.contains("novocab.db") && msg.contains(VOCABULARY_BLOB), "{msg}");
+    }
+}
