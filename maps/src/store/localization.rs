@@ -227,14 +227,25 @@ mod tests {
             rgb: [0, 0, 0],
             error: 0.5,
             track: vec![
-                Observation { image_id: 1, keypoint_idx: 1 },
-                Observation { image_id: 2, keypoint_idx: 0 },
+                Observation {
+                    image_id: 1,
+                    keypoint_idx: 1,
+                },
+                Observation {
+                    image_id: 2,
+                    keypoint_idx: 0,
+                },
             ],
         })
         .unwrap();
         w.add_covisibility(1, 2, 1).unwrap();
         if with_vocabulary {
-            let v = Vocabulary { k: 2, dim: 3, seed: 1, centers: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0] };
+            let v = Vocabulary {
+                k: 2,
+                dim: 3,
+                seed: 1,
+                centers: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            };
             w.add_blob(VOCABULARY_BLOB, &v.to_bytes()).unwrap();
         }
         w.finish().unwrap();
@@ -257,7 +268,14 @@ mod tests {
 
         let p2 = dir.path().join("novocab.db");
         write(&p2, false);
-        let msg = Map::open(&p2).unwrap().localization_map().unwrap_err().to_string();
-        assert!(msg.contains("novocab.db") && msg.contains(VOCABULARY_BLOB), "{msg}");
+        let msg = Map::open(&p2)
+            .unwrap()
+            .localization_map()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("novocab.db") && msg.contains(VOCABULARY_BLOB),
+            "{msg}"
+        );
     }
 }

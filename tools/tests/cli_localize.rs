@@ -1,0 +1,94 @@
+//! `reloc-pdr localize` / `eval-loc`: bad input gives a clear error and no output; with a
+//! simulated scenario and its map (`RELOC_PDR_LOC_SCENARIO`, `RELOC_PDR_LOC_MAP`, e.g. `tiny`
+//! seed 7 and its `build-map --tags` map, too slow to build inside the test), the recall bound.
+#![allow(clippy::unwrap_used)]
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_reloc-pdr"))
+}
+
+#[test]
+fn missing_map_and_bad_results_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("poses.txt");
+    std::fs::create_dir(dir.path().join("imgs")).unwrap();
+    let o = bin()
+        .args(["localize", "--map"])
+        .arg(dir.path().join("nope.db"))
+        .arg("--images")
+        .arg(dir.path().join("imgs"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("nope.db") && !err.contains("panicked"),
+        "{err}"
+    );
+    assert!(!out.exists());
+
+    let res = dir.path().join("r.txt");
+    std::fs::write(&res, "a.png 1 0 0 0 1 2 x\n").unwrap();
+    let o = bin()
+        .args(["eval-loc", "--results"])
+        .arg(&res)
+        .arg("--scenario")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("r.txt:1") && err.contains("tz"), "{err}");
+}
+
+#[test]
+fn scenario_recall_bound() {
+    let (Some(scn), Some(map)) = (
+        std::env::var_os("RELOC_PDR_LOC_SCENARIO").map(PathBuf::from),
+        std::env::var_os("RELOC_PDR_LOC_MAP").map(PathBuf::from),
+    ) else {
+        eprintln!("skipped: set RELOC_PDR_LOC_SCENARIO and RELOC_PDR_LOC_MAP (a simulated scenario and its map)");
+        return;
+    };
+    assert!(
+        scn.join("query/images.csv").is_file(),
+        "{} is not a scenario",
+        scn.display()
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("poses.txt");
+    let o = bin()
+        .args(["localize", "--every", "6", "--map"])
+        .arg(&map)
+        .arg("--images")
+        .arg(scn.join("query/images.csv"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json = dir.path().join("recall.json");
+    let o = bin()
+        .args(["eval-loc", "--align-map", "--results"])
+        .arg(&out)
+        .arg("--scenario")
+        .arg(&scn)
+        .arg("--map")
+        .arg(&map)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    println!("{}", String::from_utf8_lossy(&o.stdout));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let r = v["recall"][1][2].as_f64().unwrap();
+    // Measured on tiny seed 7 (all photos): 73.8 % at (0.5 m, 5 deg).
+    assert!(r >= 0.6, "recall at (0.5 m, 5 deg) {r}");
+}
