@@ -12,6 +12,7 @@ pub mod fusion;
 pub mod geometry;
 pub mod imu;
 pub mod io;
+pub mod live;
 pub mod pdr;
 pub mod retrieval;
 pub mod shared_data;

@@ -92,6 +92,15 @@ impl Fusion {
         Ok(())
     }
 
+    /// The live estimate of `method` (see [`MethodRunner::live_estimate`]); None when the
+    /// method was not requested or is not placed in the map yet.
+    pub fn live_estimate(&self, method: Method) -> Option<(Step, Option<[[f64; 2]; 2]>)> {
+        self.runners
+            .iter()
+            .find(|r| r.method() == method)?
+            .live_estimate()
+    }
+
     /// Ends the stream and returns the outputs.
     ///
     /// # Errors

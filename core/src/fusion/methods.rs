@@ -428,6 +428,19 @@ impl MethodRunner {
         Ok(())
     }
 
+    /// The method of this runner.
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    /// What a live user sees now: the newest state (map frame) and, for the graph methods, the
+    /// marginal position covariance of the newest state; None before PDR is placed in the map.
+    pub fn live_estimate(&self) -> Option<(Step, Option<[[f64; 2]; 2]>)> {
+        let last = *self.realtime.last()?;
+        let k = self.steps.len().checked_sub(1)?;
+        Some((last, self.position_and_marginal(k).map(|(_, c)| c)))
+    }
+
     /// Estimated map position of node `k` and the marginal position covariance of the newest
     /// state (None for PDR/DW or when unavailable).
     fn position_and_marginal(&self, k: usize) -> Option<([f64; 2], [[f64; 2]; 2])> {
