@@ -9,6 +9,7 @@
 //! - [`prior`]: the optional position prior from the fused live estimate.
 //! - [`pipeline`]: [`run_live`], statistics.
 //! - [`output`]: the observations file of every fix and the per-photo log.
+//! - [`replay`]: PDR fused with the fixes of an observations file (no relocalization).
 
 pub mod localizer;
 pub mod output;
@@ -16,6 +17,7 @@ pub mod photos;
 pub mod pipeline;
 pub mod pool;
 pub mod prior;
+pub mod replay;
 pub mod sequencer;
 
 pub use localizer::{CameraPose, LocalizeAnswer, LocalizeJob, PhotoLocalizer, PriorHint};

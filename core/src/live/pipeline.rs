@@ -29,8 +29,14 @@ pub struct LiveConfig {
     pub photo_tolerance_s: f64,
     /// Move each fix to its step's time by the PDR motion between (default true).
     pub align_fixes: bool,
-    /// Send the fused live estimate as a position prior with each photo (default off).
+    /// Send the fused live estimate as a position prior with each photo (default off). The
+    /// offline replay then goes in lockstep (below): a prior needs the fusion to have seen the
+    /// answers of the earlier photos, as it has live when relocalization keeps up with the steps.
     pub prior: Option<PriorConfig>,
+    /// Offline replay in lockstep: before each photo is sent, the answers of the earlier photos
+    /// are back and fused (PDR waits; this emulates a relocalizer faster than the step rate).
+    /// Without it (default) the replay runs as fast as PDR and the answers come back late.
+    pub lockstep: bool,
 }
 
 impl Default for LiveConfig {
@@ -39,6 +45,7 @@ impl Default for LiveConfig {
             photo_tolerance_s: 0.2,
             align_fixes: true,
             prior: None,
+            lockstep: false,
         }
     }
 }
@@ -74,7 +81,7 @@ pub struct JobRecord {
     pub prior: Option<PriorHint>,
     /// The pose found, if any.
     pub pose: Option<CameraPose>,
-    /// The fix given to the fusion (aligned to the step when configured).
+    /// The fix given to the fusion (moved to the step's time when configured).
     pub fix: Option<Fix>,
     /// Processing time, seconds.
     pub latency_s: f64,
@@ -200,11 +207,13 @@ pub fn run_live<L: PhotoLocalizer + 'static>(
         live.prior.map(|_| (prior_method, estimate.clone())),
     )?;
     let mut run = Run {
-        seq: Sequencer::new(),
+        seq: if live.align_fixes {
+            Sequencer::aligning(fusion_config.mount_offset_rad)
+        } else {
+            Sequencer::new()
+        },
         fusion,
         records: Vec::new(),
-        mount_offset: fusion_config.mount_offset_rad,
-        align: live.align_fixes,
         jobs_submitted: 0,
         fusion_stopped: false,
     };
@@ -254,6 +263,9 @@ pub fn run_live<L: PhotoLocalizer + 'static>(
     seq.finish(&mut fusion_send);
     let output = fusion.finish()?;
     records.sort_by_key(|r| (r.step, r.photo.index));
+    for r in &mut records {
+        r.fix = r.fix.map(|f| seq.released_fix(r.step, f));
+    }
     let wall_s = start.elapsed().as_secs_f64();
     let latencies: Vec<f64> = records.iter().map(|r| r.latency_s * 1e3).collect();
     let queued: Vec<f64> = records.iter().map(|r| r.queued_s * 1e3).collect();
@@ -287,8 +299,6 @@ struct Run {
     seq: Sequencer,
     fusion: super::prior::EstimatingFusion,
     records: Vec<JobRecord>,
-    mount_offset: f64,
-    align: bool,
     jobs_submitted: usize,
     fusion_stopped: bool,
 }
@@ -305,11 +315,17 @@ impl Run {
     ) -> Result<()> {
         let k = self.seq.on_step(step);
         if let Some(photo) = photos.take_nearest(step.t, live.photo_tolerance_s, now) {
+            if live.lockstep || live.prior.is_some() {
+                while let Some(r) = pool.wait()? {
+                    self.on_result(r)?;
+                }
+                self.release();
+            }
             let prior = match &live.prior {
-                Some(cfg) => estimate
-                    .get()
+                Some(cfg) if !self.fusion_stopped => estimate
+                    .wait_for_steps(self.seq.released())
                     .and_then(|e: LiveEstimate| cfg.hint(&e, self.seq.steps(), k)),
-                None => None,
+                _ => None,
             };
             self.seq.on_job(k);
             self.jobs_submitted += 1;
@@ -330,14 +346,8 @@ impl Run {
                 format!("relocalization failed: {e}"),
             )
         })?;
-        let fix = answer.pose.map(|p| {
-            let raw = p.to_fix(r.job.photo.t);
-            if self.align {
-                self.seq.align(r.job.step, raw, self.mount_offset)
-            } else {
-                raw
-            }
-        });
+        // Raw here; `fix` of the record is set as released once every step is known.
+        let fix = answer.pose.map(|p| p.to_fix(r.job.photo.t));
         self.seq.on_result(r.job.step, fix);
         self.records.push(JobRecord {
             step: r.job.step,

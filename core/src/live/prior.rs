@@ -3,7 +3,7 @@
 //! the drift since. The fusion runs in [`EstimatingFusion`], a thread around
 //! [`crate::fusion::Fusion`] that publishes its live estimate after each step when asked.
 
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 
 use crossbeam_channel::{unbounded, Sender};
@@ -24,20 +24,39 @@ pub struct LiveEstimate {
     pub sigma: Option<f64>,
 }
 
-/// The newest live estimate, shared between the fusion thread and the pipeline.
+#[derive(Debug, Default)]
+struct State {
+    estimate: Option<LiveEstimate>,
+    processed_steps: usize,
+    stopped: bool,
+}
+
+/// The newest live estimate, shared between the fusion thread and the pipeline, with the
+/// number of steps the fusion has processed.
 #[derive(Debug, Clone, Default)]
-pub struct SharedEstimate(Arc<Mutex<Option<LiveEstimate>>>);
+pub struct SharedEstimate(Arc<(Mutex<State>, Condvar)>);
 
 impl SharedEstimate {
     /// The newest estimate, if any.
     pub fn get(&self) -> Option<LiveEstimate> {
-        self.0.lock().ok().and_then(|g| *g)
+        self.0 .0.lock().ok().and_then(|g| g.estimate)
     }
 
-    fn set(&self, e: Option<LiveEstimate>) {
-        if let Ok(mut g) = self.0.lock() {
-            *g = e;
+    fn update(&self, f: impl FnOnce(&mut State)) {
+        if let Ok(mut g) = self.0 .0.lock() {
+            f(&mut g);
         }
+        self.0 .1.notify_all();
+    }
+
+    /// Waits until the fusion has processed `steps` steps (or stopped); returns the estimate.
+    pub fn wait_for_steps(&self, steps: usize) -> Option<LiveEstimate> {
+        let (lock, cvar) = &*self.0;
+        let mut g = lock.lock().ok()?;
+        while g.processed_steps < steps && !g.stopped {
+            g = cvar.wait(g).ok()?;
+        }
+        g.estimate
     }
 }
 
@@ -128,23 +147,29 @@ impl EstimatingFusion {
             .name("fusion".into())
             .spawn(move || {
                 let mut steps = 0usize;
-                for event in receiver {
-                    let is_step = matches!(event, Event::Step(_));
-                    fusion.push(event)?;
-                    if is_step {
-                        steps += 1;
-                        if let Some((method, shared)) = &publish {
-                            shared.set(fusion.live_estimate(*method).map(|(state, cov)| {
-                                LiveEstimate {
-                                    step: steps - 1,
-                                    state,
-                                    sigma: cov.map(|c| (c[0][0] + c[1][1]).max(0.0).sqrt()),
-                                }
-                            }));
+                let result = (|| {
+                    for event in receiver {
+                        let is_step = matches!(event, Event::Step(_));
+                        fusion.push(event)?;
+                        if let (true, Some((method, shared))) = (is_step, &publish) {
+                            steps += 1;
+                            let e = fusion.live_estimate(*method).map(|(state, cov)| LiveEstimate {
+                                step: steps - 1,
+                                state,
+                                sigma: cov.map(|c| (c[0][0] + c[1][1]).max(0.0).sqrt()),
+                            });
+                            shared.update(|s| {
+                                s.estimate = e;
+                                s.processed_steps = steps;
+                            });
                         }
                     }
+                    Ok(())
+                })();
+                if let Some((_, shared)) = &publish {
+                    shared.update(|s| s.stopped = true);
                 }
-                fusion.finish()
+                result.and_then(|()| fusion.finish())
             })
             .map_err(|e| Error::io("<fusion thread>", e))?;
         Ok(EstimatingFusion { sender, handle })

@@ -19,6 +19,8 @@ use crate::Step;
 /// The release buffer.
 #[derive(Debug, Clone, Default)]
 pub struct Sequencer {
+    /// `Some(mount offset)`: fixes are moved to their step's time when released.
+    align: Option<f64>,
     steps: Vec<Step>,
     next_release: usize,
     outstanding: BTreeMap<usize, usize>,
@@ -26,9 +28,27 @@ pub struct Sequencer {
 }
 
 impl Sequencer {
-    /// An empty buffer.
+    /// An empty buffer that gives fixes as they came.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// An empty buffer that moves each fix to its step's time when it releases it (see
+    /// [`Sequencer::align`]; the step after it is known by then, so the motion is
+    /// interpolated, not extrapolated, whatever the timing of the answer).
+    pub fn aligning(mount_offset: f64) -> Self {
+        Sequencer {
+            align: Some(mount_offset),
+            ..Self::default()
+        }
+    }
+
+    /// The fix as this buffer releases it.
+    pub fn released_fix(&self, k: usize, fix: Fix) -> Fix {
+        match self.align {
+            Some(offset) => self.align(k, fix, offset),
+            None => fix,
+        }
     }
 
     /// Every step received so far (PDR frame).
@@ -99,7 +119,7 @@ impl Sequencer {
         let keys: Vec<usize> = self.ready.range(..k).map(|(s, _)| *s).collect();
         for s in keys {
             for f in self.ready.remove(&s).unwrap_or_default() {
-                if !send(Event::Fix(f)) {
+                if !send(Event::Fix(self.released_fix(s, f))) {
                     return false;
                 }
             }
