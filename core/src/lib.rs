@@ -14,6 +14,7 @@ pub mod imu;
 pub mod io;
 pub mod live;
 pub mod pdr;
+pub mod relocalization;
 pub mod retrieval;
 pub mod shared_data;
 pub mod trajectory;
