@@ -34,6 +34,8 @@ enum Command {
     BuildMap(cmd::build_map::Args),
     /// Show what a map holds.
     MapInfo(cmd::map_info::Args),
+    /// The whole pipeline on a built-in scenario: simulate, build-map, run --map, eval, report.
+    Demo(cmd::demo::Args),
 }
 
 fn main() -> ExitCode {
@@ -41,6 +43,7 @@ fn main() -> ExitCode {
     init_logging(cli.verbose);
     let result = match cli.command {
         Command::Run(args) => cmd::run::execute(args),
+        Command::Demo(args) => cmd::demo::execute(args),
         Command::Calibrate(args) => cmd::calibrate::execute(args),
         Command::Eval(args) => cmd::eval::execute(args),
         Command::Fuse(args) => cmd::fuse::execute(args),

@@ -4,6 +4,7 @@
 //!
 //! - [`photos`]: the photo stream on the IMU clock and the photo of a step.
 //! - [`localizer`]: the [`PhotoLocalizer`] trait the pipeline is generic over, jobs, answers.
+//! - [`map_localizer`]: [`map_localizer::MapLocalizer`], the map relocalizer as a worker.
 //! - [`pool`]: the worker pool (one localizer per thread).
 //! - [`sequencer`]: the order of steps and fixes given to the fusion; fixes moved to step time.
 //! - [`prior`]: the optional position prior from the fused live estimate.
@@ -12,6 +13,7 @@
 //! - [`replay`]: PDR fused with the fixes of an observations file (no relocalization).
 
 pub mod localizer;
+pub mod map_localizer;
 pub mod output;
 pub mod photos;
 pub mod pipeline;

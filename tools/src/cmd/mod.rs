@@ -1,8 +1,10 @@
 //! One module per subcommand: argument struct and the call into the library.
 pub mod build_map;
 pub mod calibrate;
+pub mod demo;
 pub mod eval;
 pub mod fuse;
 pub mod map_info;
 pub mod run;
+pub mod run_live;
 pub mod simulate;

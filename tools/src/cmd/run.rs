@@ -14,6 +14,13 @@
 //! `ours-heading.csv`), `--realtime-out` what a live user saw, `--factor-log` the paper graph's
 //! factor log. The `[fusion]` section of `--config` holds the fusion tunables
 //! (`--print-config --fusion M` prints it too).
+//!
+//! Live part (`--map map.db --images images.csv`): the live pipeline of
+//! `reloc_pdr_core::live`: at each step the photo nearest in time (photo times minus the clock
+//! offset of `camera.json` beside `images.csv`) is relocalized against the map by `--threads`
+//! workers while PDR goes on, and every pose is fused at the step it was taken at. Outputs as
+//! with `--observations`; `--observations-out` keeps every fix (accepted by the fusion or not),
+//! `--photo-log` one row per photo, `--summary-json` the counts and timings.
 
 use std::path::{Path, PathBuf};
 
@@ -21,8 +28,9 @@ use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use reloc_pdr_core::fusion::config::{fusion_section_toml, split_fusion_section};
 use reloc_pdr_core::fusion::factor_log::write_factor_log;
-use reloc_pdr_core::fusion::{read_observations, FusionConfig, FusionModel, FusionThread, Method};
+use reloc_pdr_core::fusion::{read_observations, FusionConfig, FusionModel, FusionOutput, Method};
 use reloc_pdr_core::imu::{self, ImuFormat, ImuRecording};
+use reloc_pdr_core::live::replay::run_with_fixes;
 use reloc_pdr_core::pdr::{Pdr, PdrConfig};
 use reloc_pdr_core::trajectory::{steps_to_tum, write_trajectory_csv, write_tum};
 use reloc_pdr_core::Step;
@@ -77,6 +85,11 @@ pub struct Args {
     /// Every factor and update of the paper graph (CSV `kind,i,j,z0,z1,s0,s1,robust,c`).
     #[arg(long, value_name = "PATH")]
     pub factor_log: Option<PathBuf>,
+    /// Live: relocalize the walk's photos against this map (SQLite, `build-map`) and fuse.
+    #[arg(long, value_name = "map.db", requires = "images", conflicts_with = "observations")]
+    pub map: Option<PathBuf>,
+    #[command(flatten)]
+    pub live: super::run_live::LiveArgs,
 }
 
 /// `--method`: which trajectory fusion writes.
@@ -112,6 +125,10 @@ pub fn execute(args: Args) -> Result<()> {
     if let Some(observations) = args.observations.as_deref() {
         return run_fusion(&args, &config, imu_path, observations, out);
     }
+    if let Some(map) = args.map.as_deref() {
+        return super::run_live::run_map(&args, &config, imu_path, map, out).map(|_| ());
+    }
+    args.live.refuse_without_map()?;
     for (flag, given) in [
         ("--fusion", args.fusion.is_some()),
         ("--method", args.method != MethodArg::Ours),
@@ -282,6 +299,63 @@ pub fn load_fusion_config(path: Option<&Path>) -> Result<FusionConfig> {
     }
 }
 
+/// The methods of `--method` (and `--fusion`, default from the config).
+///
+/// # Errors
+/// When the `[fusion]` section of the config is invalid.
+pub fn fusion_setup(args: &Args) -> Result<(FusionConfig, Vec<Method>)> {
+    let mut fusion = load_fusion_config(args.config.as_deref())?;
+    if let Some(model) = args.fusion {
+        fusion.model = model;
+    }
+    let ours = ours_method(fusion.model);
+    let methods = match args.method {
+        MethodArg::Pdr => vec![Method::Pdr],
+        MethodArg::Dw => vec![Method::Dw],
+        MethodArg::Ours => vec![ours],
+        MethodArg::All => vec![Method::Pdr, Method::Dw, Method::Paper, Method::Heading],
+    };
+    Ok((fusion, methods))
+}
+
+/// The graph method of a fusion model.
+pub fn ours_method(model: FusionModel) -> Method {
+    match model {
+        FusionModel::Paper => Method::Paper,
+        FusionModel::Heading => Method::Heading,
+    }
+}
+
+/// Checks the output options of a fusion run (before any work): `--tum` only with one
+/// method, `--factor-log` only with the paper graph, no output on an input.
+///
+/// # Errors
+/// Naming the options concerned.
+pub fn check_fusion_outputs(
+    args: &Args,
+    methods: &[Method],
+    inputs: &[(&str, &Path)],
+    out: &Path,
+    extra: &[(&str, &Path)],
+) -> Result<()> {
+    let all = args.method == MethodArg::All;
+    if args.factor_log.is_some() && !methods.contains(&Method::Paper) {
+        bail!("--factor-log records the paper graph: use --fusion paper or --method all");
+    }
+    if all && args.tum.is_some() {
+        bail!("--tum takes one trajectory: use it with a single --method");
+    }
+    let mut files: Vec<(&str, &Path)> = Vec::new();
+    if !all {
+        files.push(("--out", out));
+        files.extend(args.realtime_out.as_deref().map(|p| ("--realtime-out", p)));
+    }
+    files.extend(args.tum.as_deref().map(|p| ("--tum", p)));
+    files.extend(args.factor_log.as_deref().map(|p| ("--factor-log", p)));
+    files.extend_from_slice(extra);
+    check_outputs(inputs, &files)
+}
+
 /// PDR streamed into the fusion thread with the fixes of `observations`; writes the outputs.
 fn run_fusion(
     args: &Args,
@@ -291,36 +365,10 @@ fn run_fusion(
     out: &Path,
 ) -> Result<()> {
     check_input_exists(observations, "--observations")?;
-    let mut fusion = load_fusion_config(args.config.as_deref())?;
-    if let Some(model) = args.fusion {
-        fusion.model = model;
-    }
-    let ours = match fusion.model {
-        FusionModel::Paper => Method::Paper,
-        FusionModel::Heading => Method::Heading,
-    };
-    let methods = match args.method {
-        MethodArg::Pdr => vec![Method::Pdr],
-        MethodArg::Dw => vec![Method::Dw],
-        MethodArg::Ours => vec![ours],
-        MethodArg::All => vec![Method::Pdr, Method::Dw, Method::Paper, Method::Heading],
-    };
-    let all = args.method == MethodArg::All;
-    if args.factor_log.is_some() && !methods.contains(&Method::Paper) {
-        bail!("--factor-log records the paper graph: use --fusion paper or --method all");
-    }
-    if all && args.tum.is_some() {
-        bail!("--tum takes one trajectory: use it with a single --method");
-    }
+    args.live.refuse_without_map()?;
+    let (fusion, methods) = fusion_setup(args)?;
     let inputs = [("--imu", imu_path), ("--observations", observations)];
-    let mut files: Vec<(&str, &Path)> = Vec::new();
-    if !all {
-        files.push(("--out", out));
-        files.extend(args.realtime_out.as_deref().map(|p| ("--realtime-out", p)));
-    }
-    files.extend(args.tum.as_deref().map(|p| ("--tum", p)));
-    files.extend(args.factor_log.as_deref().map(|p| ("--factor-log", p)));
-    check_outputs(&inputs, &files)?;
+    check_fusion_outputs(args, &methods, &inputs, out, &[])?;
     config
         .validate_for_rate(args.rate)
         .context("--rate does not suit the PDR config")?;
@@ -328,21 +376,43 @@ fn run_fusion(
     let obs = read_observations(observations)
         .with_context(|| format!("cannot read the observations {}", observations.display()))?;
     let recording = load_recording(imu_path, args.imu_format, args.rate)?;
-    let mut pdr = Pdr::new(*config, recording.rate_hz, recording.has_gyro)
-        .context("the PDR config does not suit this recording")?;
-    let mut thread =
-        FusionThread::spawn_with_fixes(&fusion, &methods, args.factor_log.is_some(), obs.fixes)?;
-    // A stopped fusion thread (send_step false) reports its error from finish().
-    for sample in &recording.samples {
-        if let Some(step) = pdr.push(sample) {
-            thread.send_step(step);
-        }
-    }
-    for step in pdr.finish() {
-        thread.send_step(step);
-    }
-    let output = thread.finish().context("fusion failed")?;
+    let output = run_with_fixes(
+        &recording,
+        config,
+        &fusion,
+        &methods,
+        args.factor_log.is_some(),
+        obs.fixes,
+    )
+    .context("fusion failed")?;
+    write_fusion_outputs(args, out, &output)?;
+    let c = output.summary.fixes;
+    eprintln!(
+        "run: {} steps; observations {}: {} rows dropped as unusable, {} fixes read, {} unreliable \
+         (inliers <= {}), {} attached, dropped: {} before the first step, {} after the last, \
+         {} far from any step, {} before the map frame",
+        output.summary.steps,
+        observations.display(),
+        obs.dropped.len(),
+        c.received,
+        c.unreliable,
+        fusion.min_inliers,
+        c.attached,
+        c.before_first_step,
+        c.after_last_step,
+        c.far_from_steps,
+        output.summary.before_map_frame
+    );
+    Ok(())
+}
 
+/// Writes the trajectories of every method (a folder with `--method all`), the live output,
+/// the TUM file and the factor log; one line per method on stderr.
+///
+/// # Errors
+/// When a file cannot be written.
+pub fn write_fusion_outputs(args: &Args, out: &Path, output: &FusionOutput) -> Result<()> {
+    let all = args.method == MethodArg::All;
     for m in &output.methods {
         let (smoothed, realtime) = if all {
             let name = format!("{}.csv", m.method.label());
@@ -367,11 +437,14 @@ fn run_fusion(
         micros.sort_by(f64::total_cmp);
         let median = micros.get(micros.len() / 2).copied().unwrap_or(0.0);
         eprintln!(
-            "fuse {}: {} states, {} fixes used, {} robust factors at zero weight, median update {median:.1} us -> {}",
+            "fuse {}: {} states, {} fixes used, {} gated out, {} robust factors at zero weight, \
+             {} re-acquisitions, median update {median:.1} us -> {}",
             m.method.label(),
             m.smoothed.len(),
             m.fixes_used,
+            m.fixes_gated,
             m.fixes_rejected,
+            m.reacquisitions,
             smoothed.display()
         );
     }
@@ -379,22 +452,5 @@ fn run_fusion(
         write_factor_log(path, rows)
             .with_context(|| format!("cannot write the factor log {}", path.display()))?;
     }
-    let c = output.summary.fixes;
-    eprintln!(
-        "run: {} steps; observations {}: {} rows dropped as unusable, {} fixes read, {} unreliable \
-         (inliers <= {}), {} attached, dropped: {} before the first step, {} after the last, \
-         {} far from any step, {} before the map frame",
-        output.summary.steps,
-        observations.display(),
-        obs.dropped.len(),
-        c.received,
-        c.unreliable,
-        fusion.min_inliers,
-        c.attached,
-        c.before_first_step,
-        c.after_last_step,
-        c.far_from_steps,
-        output.summary.before_map_frame
-    );
     Ok(())
 }

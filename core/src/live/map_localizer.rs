@@ -1,0 +1,90 @@
+//! The product's [`PhotoLocalizer`]: the shared [`Relocalizer`] of a map with this worker's own
+//! feature [`Extractor`] and the photos' camera.
+
+use std::sync::Arc;
+
+use super::localizer::{CameraPose, LocalizeAnswer, LocalizeJob, PhotoLocalizer};
+use crate::features::{Extractor, ExtractorConfig, GrayImage};
+use crate::relocalization::{PositionPrior, QueryCamera, QueryOutcome, Relocalizer};
+use crate::Result;
+
+/// One worker's relocalizer.
+pub struct MapLocalizer {
+    reloc: Arc<Relocalizer>,
+    extractor: Extractor,
+    camera: QueryCamera,
+}
+
+impl MapLocalizer {
+    /// A worker over `reloc` with its own extractor; refuses an extractor whose model is not
+    /// the map's.
+    ///
+    /// # Errors
+    /// [`crate::Error::Config`] for another feature model.
+    pub fn new(reloc: Arc<Relocalizer>, extractor: Extractor, camera: QueryCamera) -> Result<Self> {
+        reloc.check_extractor(&extractor)?;
+        camera.validate()?;
+        Ok(MapLocalizer {
+            reloc,
+            extractor,
+            camera,
+        })
+    }
+
+    /// `n` workers over `reloc`, each with an extractor of `config` (the map's model).
+    ///
+    /// # Errors
+    /// A model that cannot be loaded or is not the map's.
+    pub fn workers(
+        reloc: &Arc<Relocalizer>,
+        config: &ExtractorConfig,
+        camera: &QueryCamera,
+        n: usize,
+    ) -> Result<Vec<Self>> {
+        (0..n)
+            .map(|_| Self::new(Arc::clone(reloc), Extractor::new(config)?, camera.clone()))
+            .collect()
+    }
+}
+
+/// Stage times of an outcome as `(name, ms)`.
+pub fn stage_list(o: &QueryOutcome) -> Vec<(String, f64)> {
+    let t = &o.times;
+    [
+        ("features", t.features_ms),
+        ("global", t.global_ms),
+        ("retrieval", t.retrieval_ms),
+        ("matching", t.matching_ms),
+        ("pnp", t.pnp_ms),
+        ("total", t.total_ms),
+    ]
+    .into_iter()
+    .map(|(n, v)| (n.to_owned(), v))
+    .collect()
+}
+
+impl PhotoLocalizer for MapLocalizer {
+    fn localize(&mut self, job: &LocalizeJob) -> Result<LocalizeAnswer> {
+        let image = GrayImage::load(&job.photo.path)?;
+        let prior = job.prior.map(|p| PositionPrior {
+            x: p.x,
+            y: p.y,
+            radius: p.radius,
+        });
+        let out = self
+            .reloc
+            .localize(&mut self.extractor, &image, &self.camera, prior.as_ref())?;
+        let pose = out.pose.as_ref().map(|p| CameraPose {
+            world_from_cam: p.cam_from_world.inverse(),
+            inliers: p.inliers,
+        });
+        Ok(LocalizeAnswer {
+            pose,
+            stages: stage_list(&out),
+        })
+    }
+
+    fn name(&self) -> &str {
+        "map relocalizer"
+    }
+}
