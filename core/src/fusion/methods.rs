@@ -40,7 +40,7 @@ use super::factors::{
     wrap_angle, HeadingStep, HeadingUnary, PositionFix, ScalePrior, Translation, UnaryFactor,
     YawFix,
 };
-use super::frame::{fit_frame, FrameFit, NodeFix};
+use super::frame::{fit_frame, yaw_sigma_at, FrameFit, NodeFix};
 use super::observations::Fix;
 use super::replay::Point2Smoother;
 use super::robust::{Kernel, KernelKind};
@@ -273,11 +273,14 @@ impl MethodRunner {
             // frame (if any) and wait for more.
             return self.rebuild();
         }
-        // Settled once `frame_fixes` agree; after `frame_max_fixes` two agreeing are enough;
-        // after four times that many, whatever fits best (bounds the rebuilds).
+        // Settled once `frame_fixes` positions agree. After `frame_max_fixes` fixes, two
+        // agreeing positions are enough when both their yaws confirm the rotation too (two
+        // positions alone are no evidence: a rotation fitted to a pair of wrong fixes always
+        // makes them agree in direction, and at 50 % outliers some pair of wrong fixes has the
+        // right distance). After four times that many, whatever fits best (bounds the rebuilds).
         let n_start = self.start_fixes.len();
         self.settled = agreeing >= self.config.frame_fixes
-            || (n_start >= self.config.frame_max_fixes && agreeing >= 2.min(n_start))
+            || (n_start >= self.config.frame_max_fixes && agreeing >= 2 && fit.yaw_inliers >= 2)
             || n_start >= 4 * self.config.frame_max_fixes;
         self.frame = Some(fit);
         self.rebuild()?;
@@ -586,7 +589,9 @@ impl MethodRunner {
         // The walking direction of a fix enters only when it agrees with the estimate's offset
         // within the gate (offset marginal plus the fix's yaw sigma): a yaw taken at a corner
         // must not bend the heading before the kernel can weigh it.
-        let yaw_sigma = self.config.yaw_sigma(fix.inliers);
+        // Where PDR turns at the fix's step, the step heading is ambiguous: the yaw sigma
+        // includes the turn ([`super::frame::yaw_sigma_at`]).
+        let yaw_sigma = yaw_sigma_at(&self.config, &self.steps, node, fix);
         let yaw_ok = match (&self.backend, yaw) {
             (Backend::Heading(s), Some(yaw)) if self.settled => match s.newest_covariance() {
                 Some(c) => {
