@@ -13,7 +13,7 @@ use reloc_pdr_core::live::output::{write_fix_observations, write_jobs_log};
 use reloc_pdr_core::live::{run_live, LiveConfig, LiveOutput, PhotoStream, PriorConfig};
 use reloc_pdr_core::pdr::PdrConfig;
 use reloc_pdr_core::relocalization::{QueryCamera, RelocConfig, Relocalizer};
-use reloc_pdr_maps::store::localization::query_camera;
+use reloc_pdr_maps::store::query_camera;
 use reloc_pdr_maps::store::Map;
 use serde::Serialize;
 
