@@ -162,8 +162,9 @@ fn rigid_from_json(v: &serde_json::Value, path: &Path, field: &str) -> Result<Is
         message: m.into(),
     };
     let o = v.get(field).ok_or_else(|| bad("missing"))?;
-    let rows: [[f64; 3]; 3] = serde_json::from_value(o.get("rotation").cloned().unwrap_or_default())
-        .map_err(|e| bad(&format!("rotation: {e}")))?;
+    let rows: [[f64; 3]; 3] =
+        serde_json::from_value(o.get("rotation").cloned().unwrap_or_default())
+            .map_err(|e| bad(&format!("rotation: {e}")))?;
     let t: [f64; 3] = serde_json::from_value(o.get("translation").cloned().unwrap_or_default())
         .map_err(|e| bad(&format!("translation: {e}")))?;
     let m = Matrix3::from_fn(|r, c| rows[r][c]);
@@ -197,8 +198,8 @@ pub fn simulation_truth(
         None => 0.0,
     };
     let traj = read_tum(tum)?;
-    let text =
-        std::fs::read_to_string(scenario_json).map_err(|e| reloc_pdr_core::Error::io(scenario_json, e))?;
+    let text = std::fs::read_to_string(scenario_json)
+        .map_err(|e| reloc_pdr_core::Error::io(scenario_json, e))?;
     let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| EvalError::Json {
         path: scenario_json.to_path_buf(),
         field: "(file)".into(),
@@ -299,13 +300,26 @@ mod tests {
 
     #[test]
     fn recall_counts_thresholds_and_wrong_places() {
-        let truth: HashMap<String, Isometry3<f64>> =
-            (0..4).map(|i| (format!("{i}"), pose(i as f64, 0.0))).collect();
+        let truth: HashMap<String, Isometry3<f64>> = (0..4)
+            .map(|i| (format!("{i}"), pose(i as f64, 0.0)))
+            .collect();
         let res = vec![
-            LocalizedImage { name: "0".into(), cam_from_world: pose(0.1, 0.01) },
-            LocalizedImage { name: "1".into(), cam_from_world: pose(1.4, 0.06) },
-            LocalizedImage { name: "2".into(), cam_from_world: pose(12.0, 0.0) },
-            LocalizedImage { name: "x".into(), cam_from_world: pose(0.0, 0.0) },
+            LocalizedImage {
+                name: "0".into(),
+                cam_from_world: pose(0.1, 0.01),
+            },
+            LocalizedImage {
+                name: "1".into(),
+                cam_from_world: pose(1.4, 0.06),
+            },
+            LocalizedImage {
+                name: "2".into(),
+                cam_from_world: pose(12.0, 0.0),
+            },
+            LocalizedImage {
+                name: "x".into(),
+                cam_from_world: pose(0.0, 0.0),
+            },
         ];
         let e = pose_errors(&res, &truth, None);
         assert_eq!(e.len(), 3);
@@ -326,7 +340,11 @@ mod tests {
     #[test]
     fn interpolation_between_samples() {
         let tum = vec![
-            TumPose { t: 0.0, position: Vector3::zeros(), rotation: UnitQuaternion::identity() },
+            TumPose {
+                t: 0.0,
+                position: Vector3::zeros(),
+                rotation: UnitQuaternion::identity(),
+            },
             TumPose {
                 t: 1.0,
                 position: Vector3::new(2.0, 0.0, 0.0),

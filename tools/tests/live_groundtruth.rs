@@ -24,7 +24,16 @@ use reloc_pdr_eval::reference::read_tum_reference;
 fn simulate_tiny(dir: &Path) -> PathBuf {
     let out = dir.join("tiny");
     let o = Command::new(env!("CARGO_BIN_EXE_reloc-pdr"))
-        .args(["simulate", "--scenario", "tiny", "--seed", "7", "--size", "96x72", "--out"])
+        .args([
+            "simulate",
+            "--scenario",
+            "tiny",
+            "--seed",
+            "7",
+            "--size",
+            "96x72",
+            "--out",
+        ])
         .arg(&out)
         .output()
         .expect("run reloc-pdr simulate");
@@ -150,19 +159,31 @@ fn live_pipeline_with_a_ground_truth_relocalizer() {
     };
     let p = run(&scenario, &with_prior, fixture(0.05, 0, 0), 1);
     let hints: Vec<_> = p.jobs.iter().filter(|j| j.prior.is_some()).collect();
-    assert!(hints.len() * 2 >= p.jobs.len(), "{} of {}", hints.len(), p.jobs.len());
+    assert!(
+        hints.len() * 2 >= p.jobs.len(),
+        "{} of {}",
+        hints.len(),
+        p.jobs.len()
+    );
     for j in hints {
         let h = j.prior.expect("prior");
         let c = truth.camera_at(j.photo.t).translation.vector;
         let d = (h.x - c.x).hypot(h.y - c.y);
-        assert!(d <= h.radius, "photo {}: prior {d:.2} m off, radius {:.2}", j.photo.index, h.radius);
+        assert!(
+            d <= h.radius,
+            "photo {}: prior {d:.2} m off, radius {:.2}",
+            j.photo.index,
+            h.radius
+        );
     }
 
     // Every fifth photo answers a place 8 m away: the fused trajectory does not go there.
     let wrong = run(&scenario, &live, fixture(0.05, 0, 5), 1);
     let (rmse_w, max_w) = errors(&scenario, method(&wrong, ours()));
     let (dw_w, _) = errors(&scenario, method(&wrong, Method::Dw));
-    eprintln!("  every 5th photo 8 m off: ours {rmse_w:.3} m RMSE, {max_w:.3} m max; dw {dw_w:.3} m");
+    eprintln!(
+        "  every 5th photo 8 m off: ours {rmse_w:.3} m RMSE, {max_w:.3} m max; dw {dw_w:.3} m"
+    );
     assert!(max_w < 0.6, "ours max {max_w}");
     assert!(rmse_w < dw_w, "ours {rmse_w} vs dw {dw_w}");
 }

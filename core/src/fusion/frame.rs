@@ -47,9 +47,7 @@ pub fn local_turn(steps: &[Step], node: usize) -> f64 {
 /// The yaw sigma of `fix` at step `node`: the fix's own (`yaw_sigma`) and the ambiguity of the
 /// step heading it is compared with where PDR turns ([`local_turn`]), in quadrature.
 pub fn yaw_sigma_at(config: &FusionConfig, steps: &[Step], node: usize, fix: &Fix) -> f64 {
-    config
-        .yaw_sigma(fix.inliers)
-        .hypot(local_turn(steps, node))
+    config.yaw_sigma(fix.inliers).hypot(local_turn(steps, node))
 }
 
 /// A fitted frame.
@@ -201,9 +199,8 @@ pub fn fit_frame(config: &FusionConfig, steps: &[Step], fixes: &[NodeFix]) -> Op
             .iter()
             .zip(&inliers)
             .filter(|(y, ok)| {
-                **ok && y.is_some_and(|y| {
-                    wrap_angle(y - theta).abs() <= config.frame_yaw_tolerance_rad
-                })
+                **ok && y
+                    .is_some_and(|y| wrap_angle(y - theta).abs() <= config.frame_yaw_tolerance_rad)
             })
             .count();
         let support = inliers.iter().filter(|b| **b).count() + yaws;

@@ -341,10 +341,7 @@ impl Run {
 
     fn on_result(&mut self, r: JobResult) -> Result<()> {
         let answer = r.answer.map_err(|e| {
-            Error::invalid(
-                &r.job.photo.path,
-                format!("relocalization failed: {e}"),
-            )
+            Error::invalid(&r.job.photo.path, format!("relocalization failed: {e}"))
         })?;
         // Raw here; `fix` of the record is set as released once every step is known.
         let fix = answer.pose.map(|p| p.to_fix(r.job.photo.t));

@@ -40,7 +40,9 @@ impl WorkerPool {
     /// [`Error::Config`] without localizer; [`Error::Io`] when a thread cannot be spawned.
     pub fn new<L: PhotoLocalizer + 'static>(localizers: Vec<L>) -> Result<Self> {
         if localizers.is_empty() {
-            return Err(Error::Config("the worker pool needs at least one localizer".into()));
+            return Err(Error::Config(
+                "the worker pool needs at least one localizer".into(),
+            ));
         }
         let (job_tx, job_rx) = unbounded::<(LocalizeJob, Instant)>();
         let (res_tx, res_rx) = unbounded::<JobResult>();

@@ -153,11 +153,14 @@ impl EstimatingFusion {
                         fusion.push(event)?;
                         if let (true, Some((method, shared))) = (is_step, &publish) {
                             steps += 1;
-                            let e = fusion.live_estimate(*method).map(|(state, cov)| LiveEstimate {
-                                step: steps - 1,
-                                state,
-                                sigma: cov.map(|c| (c[0][0] + c[1][1]).max(0.0).sqrt()),
-                            });
+                            let e =
+                                fusion
+                                    .live_estimate(*method)
+                                    .map(|(state, cov)| LiveEstimate {
+                                        step: steps - 1,
+                                        state,
+                                        sigma: cov.map(|c| (c[0][0] + c[1][1]).max(0.0).sqrt()),
+                                    });
                             shared.update(|s| {
                                 s.estimate = e;
                                 s.processed_steps = steps;
@@ -227,7 +230,10 @@ mod tests {
             min_radius_m: 1.0,
         };
         let h = cfg.hint(&e, &steps, 4).unwrap();
-        assert!((h.x - 10.0).abs() < 1e-9 && (h.y - 22.1).abs() < 1e-9, "{h:?}");
+        assert!(
+            (h.x - 10.0).abs() < 1e-9 && (h.y - 22.1).abs() < 1e-9,
+            "{h:?}"
+        );
         assert!((h.radius - (1.5 + 0.21)).abs() < 1e-9);
         assert!(cfg.hint(&e, &steps, 0).is_none());
         let none = LiveEstimate { sigma: None, ..e };

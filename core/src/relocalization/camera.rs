@@ -148,9 +148,7 @@ impl QueryCamera {
 
     /// The calibration matrix `K`.
     pub fn k(&self) -> Matrix3<f64> {
-        Matrix3::new(
-            self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0,
-        )
+        Matrix3::new(self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0)
     }
 
     /// This camera for an image of `width x height` (intrinsics scaled per axis), so that a
@@ -261,9 +259,16 @@ mod tests {
     fn queries_file_names_the_bad_line() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("q.txt");
-        std::fs::write(&p, "# c\na.png PINHOLE 640 480 500 500 320 240\nb.png PINHOLE 640 480 x 1 1 1\n").unwrap();
+        std::fs::write(
+            &p,
+            "# c\na.png PINHOLE 640 480 500 500 320 240\nb.png PINHOLE 640 480 x 1 1 1\n",
+        )
+        .unwrap();
         let msg = read_queries_with_intrinsics(&p).unwrap_err().to_string();
-        assert!(msg.contains("q.txt:3") && msg.contains("not a number"), "{msg}");
+        assert!(
+            msg.contains("q.txt:3") && msg.contains("not a number"),
+            "{msg}"
+        );
         std::fs::write(&p, "a.png SIMPLE_PINHOLE 640 480 500 320 240\n").unwrap();
         let q = read_queries_with_intrinsics(&p).unwrap();
         assert_eq!(q[0].0, "a.png");

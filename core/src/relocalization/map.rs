@@ -5,7 +5,7 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::camera::QueryCamera;
-use crate::features::{Features, FeatureKind, Keypoint};
+use crate::features::{FeatureKind, Features, Keypoint};
 use crate::retrieval::{GlobalIndex, Vocabulary};
 use crate::{Error, Result};
 
@@ -84,8 +84,7 @@ impl LocalizationMap {
                 self.feature_kind, self.feature_model.name
             ));
         }
-        if self.global.len() != self.images.len() || self.covisibility.len() != self.images.len()
-        {
+        if self.global.len() != self.images.len() || self.covisibility.len() != self.images.len() {
             return bad(format!(
                 "{} images, {} global descriptors, {} covisibility lists",
                 self.images.len(),
@@ -112,7 +111,10 @@ impl LocalizationMap {
             if f.descriptors.len() != f.keypoints.len() * f.dim
                 || im.point_of_keypoint.len() != f.keypoints.len()
             {
-                return bad(format!("image {}: feature arrays of unequal length", im.name));
+                return bad(format!(
+                    "image {}: feature arrays of unequal length",
+                    im.name
+                ));
             }
             if im
                 .point_of_keypoint
@@ -122,7 +124,10 @@ impl LocalizationMap {
             {
                 return bad(format!("image {}: 3-D point index out of range", im.name));
             }
-            if self.covisibility[i].iter().any(|&(j, _)| j >= self.images.len()) {
+            if self.covisibility[i]
+                .iter()
+                .any(|&(j, _)| j >= self.images.len())
+            {
                 return bad(format!("image {}: covisible image out of range", im.name));
             }
         }

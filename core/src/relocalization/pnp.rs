@@ -30,14 +30,20 @@ fn camera_mats(camera: &QueryCamera) -> Result<(Mat, Mat)> {
         [0.0, 0.0, 1.0],
     ])
     .map_err(cv)?;
-    let d = Mat::from_slice(&camera.dist).map_err(cv)?.try_clone().map_err(cv)?;
+    let d = Mat::from_slice(&camera.dist)
+        .map_err(cv)?
+        .try_clone()
+        .map_err(cv)?;
     Ok((k, d))
 }
 
 fn vec3(m: &Mat) -> Result<Vector3<f64>> {
     let v = m.data_typed::<f64>().map_err(cv)?;
     if v.len() != 3 {
-        return Err(Error::OpenCv(format!("expected a 3-vector, got {} values", v.len())));
+        return Err(Error::OpenCv(format!(
+            "expected a 3-vector, got {} values",
+            v.len()
+        )));
     }
     Ok(Vector3::new(v[0], v[1], v[2]))
 }
@@ -108,16 +114,26 @@ pub fn solve_pnp(
     if !ok || inl.len() < 4 {
         return Ok(None);
     }
-    let sub_obj: Vector<Point3d> = inl.iter().map(|i| obj.get(i as usize)).collect::<opencv::Result<_>>().map_err(cv)?;
-    let sub_img: Vector<Point2d> = inl.iter().map(|i| img.get(i as usize)).collect::<opencv::Result<_>>().map_err(cv)?;
+    let sub_obj: Vector<Point3d> = inl
+        .iter()
+        .map(|i| obj.get(i as usize))
+        .collect::<opencv::Result<_>>()
+        .map_err(cv)?;
+    let sub_img: Vector<Point2d> = inl
+        .iter()
+        .map(|i| img.get(i as usize))
+        .collect::<opencv::Result<_>>()
+        .map_err(cv)?;
     let criteria = TermCriteria::new(
         opencv::core::TermCriteria_COUNT + opencv::core::TermCriteria_EPS,
         20,
         f64::EPSILON,
     )
     .map_err(cv)?;
-    opencv::calib3d::solve_pnp_refine_lm(&sub_obj, &sub_img, &k, &d, &mut rvec, &mut tvec, criteria)
-        .map_err(cv)?;
+    opencv::calib3d::solve_pnp_refine_lm(
+        &sub_obj, &sub_img, &k, &d, &mut rvec, &mut tvec, criteria,
+    )
+    .map_err(cv)?;
     let r = vec3(&rvec)?;
     let t = vec3(&tvec)?;
     if !(r.iter().chain(t.iter()).all(|v| v.is_finite())) {
@@ -154,7 +170,9 @@ mod tests {
         let mut image = Vec::new();
         let mut s = 7u64;
         let mut rnd = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         for i in 0..300 {
@@ -171,13 +189,19 @@ mod tests {
             .unwrap()
             .unwrap();
         let dt = (pose.cam_from_world.translation.vector - truth.translation.vector).norm();
-        let dr = pose.cam_from_world.rotation.angle_to(&truth.rotation).to_degrees();
+        let dr = pose
+            .cam_from_world
+            .rotation
+            .angle_to(&truth.rotation)
+            .to_degrees();
         assert!(dt < 1e-3 && dr < 1e-3, "{dt} m, {dr} deg");
         assert!(pose.inliers.len() >= 200, "{}", pose.inliers.len());
         // Too few correspondences: no pose, no error.
-        assert!(solve_pnp(&world[..5], &image[..5], &camera, &PnpConfig::default())
-            .unwrap()
-            .is_none());
+        assert!(
+            solve_pnp(&world[..5], &image[..5], &camera, &PnpConfig::default())
+                .unwrap()
+                .is_none()
+        );
         assert!(solve_pnp(&world[..5], &image[..4], &camera, &PnpConfig::default()).is_err());
     }
 }

@@ -23,7 +23,10 @@ impl PositionPrior {
     /// # Errors
     /// [`Error::Config`].
     pub fn validate(&self) -> Result<()> {
-        if !(self.x.is_finite() && self.y.is_finite() && self.radius > 0.0 && self.radius.is_finite())
+        if !(self.x.is_finite()
+            && self.y.is_finite()
+            && self.radius > 0.0
+            && self.radius.is_finite())
         {
             return Err(Error::Config(format!(
                 "position prior ({}, {}) radius {} is not usable",
@@ -111,6 +114,11 @@ mod tests {
         assert!(!want.is_empty());
         assert_eq!(idx.within(&prior), want);
         assert!(CentreIndex::new(&[]).is_err());
-        assert!(PositionPrior { radius: 0.0, ..prior }.validate().is_err());
+        assert!(PositionPrior {
+            radius: 0.0,
+            ..prior
+        }
+        .validate()
+        .is_err());
     }
 }

@@ -73,7 +73,12 @@ pub fn read_query_list(source: &Path, root: Option<&Path>) -> Result<Vec<QuerySp
             let line = i + 2;
             let rec = rec.map_err(|e| Error::parse(source, line, "row", e.to_string()))?;
             if rec.len() != 2 {
-                return Err(Error::parse(source, line, "row", format!("{} fields, expected 2", rec.len())));
+                return Err(Error::parse(
+                    source,
+                    line,
+                    "row",
+                    format!("{} fields, expected 2", rec.len()),
+                ));
             }
             let t = parse_f64(rec[0].trim(), source, line, "t")?;
             let name = rec[1].trim().to_string();
@@ -161,21 +166,37 @@ mod tests {
         let names: Vec<&str> = q.iter().map(|q| q.name.as_str()).collect();
         assert_eq!(names, ["a.jpg", "b.png"]);
 
-        std::fs::write(d.join("images.csv"), "t,file\n1.5,images/a.jpg\n2.0,images/b.png\n").unwrap();
+        std::fs::write(
+            d.join("images.csv"),
+            "t,file\n1.5,images/a.jpg\n2.0,images/b.png\n",
+        )
+        .unwrap();
         let q = read_query_list(&d.join("images.csv"), None).unwrap();
         assert_eq!(q[1].t, Some(2.0));
         assert_eq!(q[1].path, d.join("images/b.png"));
         std::fs::write(d.join("bad.csv"), "t,file\nx,images/a.jpg\n").unwrap();
-        let msg = read_query_list(&d.join("bad.csv"), None).unwrap_err().to_string();
+        let msg = read_query_list(&d.join("bad.csv"), None)
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains("bad.csv:2") && msg.contains("`t`"), "{msg}");
 
-        std::fs::write(d.join("q.txt"), "images/a.jpg PINHOLE 640 480 500 500 320 240\n").unwrap();
+        std::fs::write(
+            d.join("q.txt"),
+            "images/a.jpg PINHOLE 640 480 500 500 320 240\n",
+        )
+        .unwrap();
         let q = read_query_list(&d.join("q.txt"), None).unwrap();
         assert_eq!(q[0].camera.unwrap().fx, 500.0);
         std::fs::write(d.join("list.txt"), "images/a.jpg\n").unwrap();
-        assert!(read_query_list(&d.join("list.txt"), None).unwrap()[0].camera.is_none());
+        assert!(read_query_list(&d.join("list.txt"), None).unwrap()[0]
+            .camera
+            .is_none());
 
-        std::fs::write(d.join("camera.json"), r#"{"rate_hz":3,"clock_offset_s":0.035}"#).unwrap();
+        std::fs::write(
+            d.join("camera.json"),
+            r#"{"rate_hz":3,"clock_offset_s":0.035}"#,
+        )
+        .unwrap();
         assert_eq!(read_clock_offset(&d.join("camera.json")).unwrap(), 0.035);
         std::fs::write(d.join("camera.json"), r#"{"rate_hz":3}"#).unwrap();
         assert!(read_clock_offset(&d.join("camera.json")).is_err());

@@ -169,7 +169,8 @@ impl Relocalizer {
                 let mut points = Vec::new();
                 for (k, p) in im.point_of_keypoint.iter().enumerate() {
                     if let Some(p) = p {
-                        descriptors.extend_from_slice(&im.features.descriptors[k * dim..(k + 1) * dim]);
+                        descriptors
+                            .extend_from_slice(&im.features.descriptors[k * dim..(k + 1) * dim]);
                         points.push(*p);
                     }
                 }
@@ -366,7 +367,8 @@ impl Relocalizer {
         }
         out.pose = best.map(|(p, _)| p);
         // A rejected pose is only of interest when it beat the accepted one.
-        out.rejected = best_rejected.filter(|r| out.pose.as_ref().is_none_or(|p| r.inliers > p.inliers));
+        out.rejected =
+            best_rejected.filter(|r| out.pose.as_ref().is_none_or(|p| r.inliers > p.inliers));
         out.times.total_ms = ms(start);
         Ok(out)
     }

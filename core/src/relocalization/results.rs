@@ -59,7 +59,10 @@ pub fn read_results(path: &Path) -> Result<Vec<LocalizedImage>> {
                 path,
                 line_no,
                 "row",
-                format!("{} fields, expected 8 (name qw qx qy qz tx ty tz)", parts.len()),
+                format!(
+                    "{} fields, expected 8 (name qw qx qy qz tx ty tz)",
+                    parts.len()
+                ),
             ));
         }
         let mut v = [0.0; 7];
@@ -108,7 +111,11 @@ mod tests {
         write_results(&p, &ims).unwrap();
         let back = read_results(&p).unwrap();
         assert_eq!(back[0].name, ims[0].name);
-        assert!((back[0].cam_from_world.translation.vector - ims[0].cam_from_world.translation.vector).norm() < 1e-12);
+        assert!(
+            (back[0].cam_from_world.translation.vector - ims[0].cam_from_world.translation.vector)
+                .norm()
+                < 1e-12
+        );
         std::fs::write(&p, "a.png 1 0 0 0 1 2\n").unwrap();
         let msg = read_results(&p).unwrap_err().to_string();
         assert!(msg.contains("poses.txt:1"), "{msg}");

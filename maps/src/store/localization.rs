@@ -109,7 +109,9 @@ impl Map {
                     r.name
                 )));
             }
-            let point_of_keypoint = (0..n as u32).map(|k| point_of[i].get(&k).copied()).collect();
+            let point_of_keypoint = (0..n as u32)
+                .map(|k| point_of[i].get(&k).copied())
+                .collect();
             let features = features_from_parts(
                 &f.keypoints,
                 &f.scores,

@@ -62,6 +62,14 @@ pub struct Args {
     /// Image size WIDTHxHEIGHT of the scenario (default: the world's camera).
     #[arg(long)]
     pub size: Option<String>,
+    /// Use this finished `simulate` output of the same scenario and seed instead of simulating
+    /// (one scenario only).
+    #[arg(long, conflicts_with = "all_scenarios")]
+    pub scenario_dir: Option<PathBuf>,
+    /// Use this map of the scenario (built by `build-map --tags`) instead of building one (one
+    /// scenario only; needs --scenario-dir).
+    #[arg(long, requires = "scenario_dir")]
+    pub map: Option<PathBuf>,
 }
 
 /// The labels of the report, in table order, with the `run --method all` file of each.
@@ -114,7 +122,11 @@ pub fn execute(args: Args) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let scenarios = if args.all_scenarios {
-        vec![DemoScenario::Corridor, DemoScenario::Overcast, DemoScenario::Night]
+        vec![
+            DemoScenario::Corridor,
+            DemoScenario::Overcast,
+            DemoScenario::Night,
+        ]
     } else {
         vec![args.scenario]
     };
@@ -169,8 +181,24 @@ fn scenario_done(dir: &Path, name: &str, seed: u64) -> bool {
 /// One scenario into `dir`; returns its README section and metrics.
 fn run_one(args: &Args, sc: DemoScenario, dir: &Path) -> Result<(String, Value)> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let scenario = dir.join("scenario");
-    let map = dir.join("map.db");
+    let given_scenario = args.scenario_dir.clone();
+    if let Some(d) = &given_scenario {
+        if !scenario_done(d, sc.name(), args.seed) {
+            bail!(
+                "--scenario-dir {}: not a finished `{}` scenario of seed {}",
+                d.display(),
+                sc.name(),
+                args.seed
+            );
+        }
+    }
+    if let Some(m) = &args.map {
+        if !m.is_file() {
+            bail!("--map {}: no such file", m.display());
+        }
+    }
+    let scenario = given_scenario.unwrap_or_else(|| dir.join("scenario"));
+    let map = args.map.clone().unwrap_or_else(|| dir.join("map.db"));
     let run_dir = dir.join("run");
     let mut timer = Timer {
         stages: Vec::new(),
@@ -178,26 +206,29 @@ fn run_one(args: &Args, sc: DemoScenario, dir: &Path) -> Result<(String, Value)>
         total: 5,
     };
     let reuse_scenario = scenario_done(&scenario, sc.name(), args.seed);
-    timer.run(&format!("simulate {} (seed {})", sc.name(), args.seed), || {
-        if reuse_scenario {
-            eprintln!("  reusing {}", scenario.display());
-            return Ok(());
-        }
-        let mut argv = vec![
-            "--scenario".into(),
-            sc.name().into(),
-            "--seed".into(),
-            args.seed.to_string(),
-            "--out".into(),
-            s(&scenario),
-            "--force".into(),
-        ];
-        if let Some(size) = &args.size {
-            argv.extend(["--size".into(), size.clone()]);
-        }
-        super::simulate::execute(parse("simulate", &argv)?)
-    })?;
-    let reuse_map = reuse_scenario && map.is_file();
+    timer.run(
+        &format!("simulate {} (seed {})", sc.name(), args.seed),
+        || {
+            if reuse_scenario {
+                eprintln!("  reusing {}", scenario.display());
+                return Ok(());
+            }
+            let mut argv = vec![
+                "--scenario".into(),
+                sc.name().into(),
+                "--seed".into(),
+                args.seed.to_string(),
+                "--out".into(),
+                s(&scenario),
+                "--force".into(),
+            ];
+            if let Some(size) = &args.size {
+                argv.extend(["--size".into(), size.clone()]);
+            }
+            super::simulate::execute(parse("simulate", &argv)?)
+        },
+    )?;
+    let reuse_map = (reuse_scenario && map.is_file()) || args.map.is_some();
     timer.run("build-map --tags", || {
         if reuse_map {
             eprintln!("  reusing {}", map.display());
@@ -250,7 +281,11 @@ fn run_one(args: &Args, sc: DemoScenario, dir: &Path) -> Result<(String, Value)>
     let est = estimates(&ours_file);
     let mut evals = Vec::new();
     for (what, reference, folder) in [
-        ("markers", scenario.join("query/markers.csv"), "eval-markers"),
+        (
+            "markers",
+            scenario.join("query/markers.csv"),
+            "eval-markers",
+        ),
         (
             "ground truth",
             scenario.join("query/groundtruth.tum"),
@@ -273,7 +308,16 @@ fn run_one(args: &Args, sc: DemoScenario, dir: &Path) -> Result<(String, Value)>
         })?;
         evals.push((what, folder, out));
     }
-    report(args, sc, dir, &timer.stages, &summary_path, &evals, &ours_file)
+    report(
+        args,
+        sc,
+        dir,
+        &scenario,
+        &timer.stages,
+        &summary_path,
+        &evals,
+        &ours_file,
+    )
 }
 
 fn read_json(path: &Path) -> Result<Value> {
@@ -283,17 +327,19 @@ fn read_json(path: &Path) -> Result<Value> {
 }
 
 /// Writes `README.md` and `metrics.json` of one scenario; returns the README and metrics.
+#[allow(clippy::too_many_arguments)]
 fn report(
     args: &Args,
     sc: DemoScenario,
     dir: &Path,
+    scenario: &Path,
     stages: &[(String, f64)],
     summary_path: &Path,
     evals: &[(&str, &str, PathBuf)],
     ours_file: &str,
 ) -> Result<(String, Value)> {
     let summary = read_json(summary_path)?;
-    let scenario_json = read_json(&dir.join("scenario/scenario.json"))?;
+    let scenario_json = read_json(&scenario.join("scenario.json"))?;
     let live = &summary["live"];
     let mut md = format!(
         "## {} (seed {})\n\nWalk: {:.1} m in {:.1} s, {} steps, {} photos in the stream. \
@@ -301,7 +347,9 @@ fn report(
         sc.name(),
         args.seed,
         scenario_json["walk_length_m"].as_f64().unwrap_or(f64::NAN),
-        scenario_json["walk_duration_s"].as_f64().unwrap_or(f64::NAN),
+        scenario_json["walk_duration_s"]
+            .as_f64()
+            .unwrap_or(f64::NAN),
         live["steps"],
         live["photos"],
         scenario_json["mapping_images"],
@@ -362,7 +410,7 @@ fn report(
     }
     md.push_str(&format!("| total | {total:.1} |\n\n"));
     md.push_str(
-        "Files: `scenario/` (simulate), `map.db` (build-map), `run/` (trajectories `pdr.csv`, \
+        "Files: `scenario/` (simulate, or `--scenario-dir`), `map.db` (build-map, or `--map`), `run/` (trajectories `pdr.csv`, \
          `dw.csv`, `ours-*.csv`, every fix in `observations.csv`, one row per photo in \
          `photos.csv`, `summary.json`).\n",
     );

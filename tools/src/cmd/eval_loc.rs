@@ -120,7 +120,10 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     );
     if args.per_query {
         for e in &report.errors {
-            println!("  {} {:.3} m {:.2} deg", e.name, e.position_m, e.rotation_deg);
+            println!(
+                "  {} {:.3} m {:.2} deg",
+                e.name, e.position_m, e.rotation_deg
+            );
         }
     }
     if let Some(p) = &args.json {
@@ -137,5 +140,10 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
 /// Rows of a `localize` log (queries given), when the log exists.
 fn count_log_rows(path: &std::path::Path) -> Option<usize> {
     let text = std::fs::read_to_string(path).ok()?;
-    Some(text.lines().skip(1).filter(|l| !l.trim().is_empty()).count())
+    Some(
+        text.lines()
+            .skip(1)
+            .filter(|l| !l.trim().is_empty())
+            .count(),
+    )
 }

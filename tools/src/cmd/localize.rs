@@ -117,7 +117,11 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
 
     let list = read_query_list(&args.images, args.image_root.as_deref())?;
     let list: Vec<_> = list.into_iter().step_by(args.every).collect();
-    let all_camera = args.camera.as_deref().map(QueryCamera::parse_spec).transpose()?;
+    let all_camera = args
+        .camera
+        .as_deref()
+        .map(QueryCamera::parse_spec)
+        .transpose()?;
     let per_image = match &args.intrinsics {
         Some(p) => Some(reloc_pdr_core::relocalization::read_queries_with_intrinsics(p)?),
         None => None,

@@ -86,7 +86,12 @@ pub struct Args {
     #[arg(long, value_name = "PATH")]
     pub factor_log: Option<PathBuf>,
     /// Live: relocalize the walk's photos against this map (SQLite, `build-map`) and fuse.
-    #[arg(long, value_name = "map.db", requires = "images", conflicts_with = "observations")]
+    #[arg(
+        long,
+        value_name = "map.db",
+        requires = "images",
+        conflicts_with = "observations"
+    )]
     pub map: Option<PathBuf>,
     #[command(flatten)]
     pub live: super::run_live::LiveArgs,

@@ -148,11 +148,25 @@ pub fn run_map(
     check_input_exists(map_path, "--map")?;
     check_input_exists(images, "--images")?;
     let (fusion, methods) = fusion_setup(args)?;
-    let inputs = [("--imu", imu_path), ("--map", map_path), ("--images", images)];
+    let inputs = [
+        ("--imu", imu_path),
+        ("--map", map_path),
+        ("--images", images),
+    ];
     let mut extra: Vec<(&str, &Path)> = Vec::new();
-    extra.extend(live_args.observations_out.as_deref().map(|p| ("--observations-out", p)));
+    extra.extend(
+        live_args
+            .observations_out
+            .as_deref()
+            .map(|p| ("--observations-out", p)),
+    );
     extra.extend(live_args.photo_log.as_deref().map(|p| ("--photo-log", p)));
-    extra.extend(live_args.summary_json.as_deref().map(|p| ("--summary-json", p)));
+    extra.extend(
+        live_args
+            .summary_json
+            .as_deref()
+            .map(|p| ("--summary-json", p)),
+    );
     check_fusion_outputs(args, &methods, &inputs, out, &extra)?;
     config
         .validate_for_rate(args.rate)
@@ -176,7 +190,8 @@ pub fn run_map(
     let recording = load_recording(imu_path, args.imu_format, args.rate)?;
 
     let load = std::time::Instant::now();
-    let map = Map::open(map_path).with_context(|| format!("cannot open the map {}", map_path.display()))?;
+    let map = Map::open(map_path)
+        .with_context(|| format!("cannot open the map {}", map_path.display()))?;
     let lmap = map
         .localization_map()
         .with_context(|| format!("cannot load the map {}", map_path.display()))?;

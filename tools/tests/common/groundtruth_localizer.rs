@@ -59,7 +59,10 @@ impl Truth {
                 let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
                     v[7], v[4], v[5], v[6],
                 ));
-                (v[0], Isometry3::from_parts(Translation3::new(v[1], v[2], v[3]), q))
+                (
+                    v[0],
+                    Isometry3::from_parts(Translation3::new(v[1], v[2], v[3]), q),
+                )
             })
             .collect();
         Truth {

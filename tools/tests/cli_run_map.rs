@@ -1,0 +1,209 @@
+//! End to end on `tiny` from the command line: `simulate` (seed 7, 320x240 to keep the test
+//! short) -> `build-map --tags` -> `run --map --method all` -> the fused trajectory against the
+//! phone's true trajectory, with a bound on Ours' RMSE; plus bad input of `run --map` failing
+//! clearly without output. Needs the XFeat model (`scripts/setup.sh`) and ONNX Runtime
+//! (`source scripts/env.sh`); skips with a message when the model is missing.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use reloc_pdr_eval::estimate::load_estimate;
+use reloc_pdr_eval::evaluate::{evaluate, EvalConfig};
+use reloc_pdr_eval::reference::read_tum_reference;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_reloc-pdr"))
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("run reloc-pdr")
+}
+
+fn ok(o: &Output, what: &str) {
+    assert!(
+        o.status.success(),
+        "{what} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn p(path: &Path) -> &str {
+    path.to_str().expect("utf8 path")
+}
+
+fn model() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../.deps/models/xfeat.onnx")
+}
+
+fn rmse(reference: &Path, estimate: &Path) -> (f64, f64) {
+    let r = read_tum_reference(reference).expect("reference");
+    let e = load_estimate(estimate, None).expect("estimate");
+    let cfg = EvalConfig {
+        end_hold_s: 0.0,
+        ..EvalConfig::default()
+    };
+    let ev = evaluate(&r, &[e], &cfg).expect("evaluate");
+    (ev.results[0].stats.rmse, ev.results[0].stats.max)
+}
+
+#[test]
+fn tiny_end_to_end_fused_rmse_bound() {
+    if !model().is_file() || std::env::var_os("ORT_DYLIB_PATH").is_none() {
+        eprintln!("skipped: needs .deps/models/xfeat.onnx and ORT_DYLIB_PATH (scripts/setup.sh, source scripts/env.sh)");
+        return;
+    }
+    let dir = tempfile::tempdir().expect("tmp");
+    let sc = dir.path().join("tiny");
+    ok(
+        &run(&[
+            "simulate",
+            "--scenario",
+            "tiny",
+            "--seed",
+            "7",
+            "--size",
+            "320x240",
+            "--out",
+            p(&sc),
+        ]),
+        "simulate",
+    );
+    let map = dir.path().join("map.db");
+    ok(
+        &run(&[
+            "build-map",
+            "--colmap",
+            p(&sc.join("mapping/colmap")),
+            "--images",
+            p(&sc.join("mapping/images")),
+            "--tags",
+            p(&sc.join("world/tags.csv")),
+            "--out",
+            p(&map),
+        ]),
+        "build-map",
+    );
+    let out = dir.path().join("run");
+    let obs = dir.path().join("obs.csv");
+    let summary = dir.path().join("summary.json");
+    let o = run(&[
+        "run",
+        "--imu",
+        p(&sc.join("query/imu.csv")),
+        "--map",
+        p(&map),
+        "--images",
+        p(&sc.join("query/images.csv")),
+        "--method",
+        "all",
+        "--out",
+        p(&out),
+        "--observations-out",
+        p(&obs),
+        "--summary-json",
+        p(&summary),
+        "--threads",
+        "2",
+    ]);
+    ok(&o, "run --map");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    eprintln!("{stderr}");
+    assert!(stderr.contains("real-time factor"), "{stderr}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("json");
+    let localized = s["live"]["localized"].as_u64().expect("localized");
+    assert!(localized >= 20, "only {localized} photos localized");
+    let gt = sc.join("query/groundtruth.tum");
+    let (pdr, _) = rmse(&gt, &out.join("pdr.csv"));
+    let (dw, _) = rmse(&gt, &out.join("dw.csv"));
+    let ours_model = reloc_pdr_core::fusion::FusionConfig::default().model;
+    let ours_file = match ours_model {
+        reloc_pdr_core::fusion::FusionModel::Paper => "ours-paper.csv",
+        reloc_pdr_core::fusion::FusionModel::Heading => "ours-heading.csv",
+    };
+    let (ours, ours_max) = rmse(&gt, &out.join(ours_file));
+    eprintln!(
+        "tiny 320x240: RMSE pdr {pdr:.3} m, dw {dw:.3} m, ours {ours:.3} m (max {ours_max:.3} m)"
+    );
+    assert!(ours < 0.5, "Ours RMSE {ours:.3} m");
+    assert!(ours < pdr, "Ours {ours:.3} vs PDR {pdr:.3}");
+
+    // The observations file replays the same fusion through `run --observations`.
+    let replay = dir.path().join("replay.csv");
+    ok(
+        &run(&[
+            "run",
+            "--imu",
+            p(&sc.join("query/imu.csv")),
+            "--observations",
+            p(&obs),
+            "--out",
+            p(&replay),
+        ]),
+        "run --observations",
+    );
+    let (again, _) = rmse(&gt, &replay);
+    // Live, a fix reaches the fusion after its step (with the next); the file replay gives it
+    // before: same nodes and factors, the gate sees one step less drift, so nearly equal.
+    eprintln!("replay of the observations: {again:.4} m vs live {ours:.4} m");
+    assert!((again - ours).abs() < 0.02, "replay {again} vs live {ours}");
+}
+
+#[test]
+fn run_map_bad_input_fails_clearly_without_output() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let imu = dir.path().join("imu.csv");
+    std::fs::write(&imu, "t,ax,ay,az,gx,gy,gz\n0,0,0,9.8,0,0,0\n").expect("write");
+    let out = dir.path().join("out.csv");
+    // --map without --images.
+    let o = run(&[
+        "run",
+        "--imu",
+        p(&imu),
+        "--map",
+        "nope.db",
+        "--out",
+        p(&out),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--images"));
+    // A live option without --map.
+    let o = run(&["run", "--imu", p(&imu), "--prior", "--out", p(&out)]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--prior needs --map"));
+    // A missing map.
+    let images = dir.path().join("images.csv");
+    std::fs::write(&images, "t,file\n").expect("write");
+    let o = run(&[
+        "run",
+        "--imu",
+        p(&imu),
+        "--map",
+        "nope.db",
+        "--images",
+        p(&images),
+        "--out",
+        p(&out),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nope.db"));
+    // A bad photo row names file, line and field.
+    let map = dir.path().join("map.db");
+    std::fs::write(&map, b"not a map").expect("write");
+    std::fs::write(&images, "t,file\nabc,x.png\n").expect("write");
+    let o = run(&[
+        "run",
+        "--imu",
+        p(&imu),
+        "--map",
+        p(&map),
+        "--images",
+        p(&images),
+        "--out",
+        p(&out),
+    ]);
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("images.csv:2: field `t`"), "{e}");
+    assert!(!out.exists(), "no output on failure");
+}
