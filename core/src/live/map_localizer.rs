@@ -42,7 +42,7 @@ impl MapLocalizer {
         n: usize,
     ) -> Result<Vec<Self>> {
         (0..n)
-            .map(|_| Self::new(Arc::clone(reloc), Extractor::new(config)?, camera.clone()))
+            .map(|_| Self::new(Arc::clone(reloc), Extractor::new(config)?, *camera))
             .collect()
     }
 }

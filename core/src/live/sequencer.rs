@@ -303,14 +303,14 @@ mod tests {
         let f = Fix {
             t: step(2).t - 0.1,
             x: 5.0,
-            y: 3.0,
+            y: 2.0,
             camera_yaw: Some(std::f64::consts::FRAC_PI_2),
             inliers: 100,
         };
         let a = seq.align(2, f, 0.0);
         assert!((a.t - step(2).t).abs() < 1e-12);
         assert!((a.x - 5.0).abs() < 1e-9, "{a:?}");
-        assert!((a.y - 3.14).abs() < 1e-9, "{a:?}");
+        assert!((a.y - 2.14).abs() < 1e-9, "{a:?}");
         // After the last step: extrapolated at the last step's speed.
         let p = seq.pdr_position_at(step(3).t + 0.5).unwrap();
         assert!((p[0] - (2.1 + 0.7)).abs() < 1e-9);
