@@ -38,6 +38,8 @@ enum Command {
     Localize(cmd::localize::Args),
     /// Recall of localization results against ground truth.
     EvalLoc(cmd::eval_loc::Args),
+    /// The whole pipeline on a built-in scenario: simulate, build-map, run --map, eval, report.
+    Demo(cmd::demo::Args),
 }
 
 fn main() -> ExitCode {
@@ -45,6 +47,7 @@ fn main() -> ExitCode {
     init_logging(cli.verbose);
     let result = match cli.command {
         Command::Run(args) => cmd::run::execute(args),
+        Command::Demo(args) => cmd::demo::execute(args),
         Command::Calibrate(args) => cmd::calibrate::execute(args),
         Command::Eval(args) => cmd::eval::execute(args),
         Command::Fuse(args) => cmd::fuse::execute(args),

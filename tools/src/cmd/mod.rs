@@ -1,10 +1,12 @@
 //! One module per subcommand: argument struct and the call into the library.
 pub mod build_map;
 pub mod calibrate;
+pub mod demo;
 pub mod eval;
 pub mod eval_loc;
 pub mod fuse;
 pub mod localize;
 pub mod map_info;
 pub mod run;
+pub mod run_live;
 pub mod simulate;
