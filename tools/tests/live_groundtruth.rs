@@ -89,7 +89,7 @@ fn errors(scenario: &Path, steps: &[Step]) -> (f64, f64) {
     (s.rmse, s.max)
 }
 
-fn method<'a>(out: &'a LiveOutput, m: Method) -> &'a [Step] {
+fn method(out: &LiveOutput, m: Method) -> &[Step] {
     &out.fusion
         .methods
         .iter()

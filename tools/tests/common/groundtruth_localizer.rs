@@ -135,7 +135,7 @@ impl PhotoLocalizer for TruthLocalizer {
             self.sigma_m * normal(2 * k + 1),
             0.0,
         );
-        if self.wrong_every > 0 && job.photo.index % self.wrong_every == 0 {
+        if self.wrong_every > 0 && job.photo.index.is_multiple_of(self.wrong_every) {
             pose.translation.vector.x += self.wrong_offset_m;
         }
         Ok(LocalizeAnswer {
