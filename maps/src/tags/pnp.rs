@@ -123,7 +123,7 @@ pub fn tag_pose_in_view(
         Ok(true) => {}
         Ok(false) | Err(_) => return Ok(None),
     }
-    let get = |m: &Mat, i: i32| -> Result<f64> { m.at::<f64>(i).map(|v| *v).map_err(cv) };
+    let get = |m: &Mat, i: i32| -> Result<f64> { m.at::<f64>(i).copied().map_err(cv) };
     let r = Vector3::new(get(&rvec, 0)?, get(&rvec, 1)?, get(&rvec, 2)?);
     let t = Vector3::new(get(&tvec, 0)?, get(&tvec, 1)?, get(&tvec, 2)?);
     if !(t.iter().all(|v| v.is_finite()) && t.z > 0.0 && r.iter().all(|v| v.is_finite())) {
