@@ -54,7 +54,7 @@ pub struct Args {
     #[arg(long)]
     pub out: PathBuf,
     /// Relocalization worker threads.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 2)]
     pub threads: usize,
     /// Send the fused estimate as a position prior with each photo.
     #[arg(long)]
@@ -70,6 +70,10 @@ pub struct Args {
     /// scenario only; needs --scenario-dir).
     #[arg(long, requires = "scenario_dir")]
     pub map: Option<PathBuf>,
+    /// The local-feature ONNX model for build-map and run (default: .deps/models/xfeat.onnx);
+    /// a reused map must have been built with the same model.
+    #[arg(long, value_name = "PATH")]
+    pub feature_model: Option<PathBuf>,
 }
 
 /// The labels of the report, in table order, with the `run --method all` file of each.
@@ -235,7 +239,7 @@ fn run_one(args: &Args, sc: DemoScenario, dir: &Path) -> Result<(String, Value)>
             return Ok(());
         }
         let _ = std::fs::remove_file(&map);
-        let argv = vec![
+        let mut argv = vec![
             "--colmap".into(),
             s(&scenario.join("mapping/colmap")),
             "--images".into(),
@@ -245,6 +249,9 @@ fn run_one(args: &Args, sc: DemoScenario, dir: &Path) -> Result<(String, Value)>
             "--out".into(),
             s(&map),
         ];
+        if let Some(m) = &args.feature_model {
+            argv.extend(["--feature-model".into(), s(m)]);
+        }
         super::build_map::execute(parse("build-map", &argv)?)
     })?;
     let summary_path = run_dir.join("summary.json");
@@ -271,6 +278,9 @@ fn run_one(args: &Args, sc: DemoScenario, dir: &Path) -> Result<(String, Value)>
         ];
         if args.prior {
             argv.push("--prior".into());
+        }
+        if let Some(m) = &args.feature_model {
+            argv.extend(["--feature-model".into(), s(m)]);
         }
         std::fs::create_dir_all(&run_dir)
             .with_context(|| format!("cannot create {}", run_dir.display()))?;
