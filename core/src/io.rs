@@ -2,8 +2,10 @@
 //! target and renamed into place, so that a failure never leaves a half-written file.
 
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::{BufRead, BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
+
+use nalgebra::{Quaternion, UnitQuaternion};
 
 use crate::{Error, Result};
 
@@ -110,6 +112,78 @@ pub fn parse_f64(text: &str, path: &Path, line: usize, field: &str) -> Result<f6
     Ok(v)
 }
 
+/// Calls `row(line_number, fields)` for every line of a whitespace-separated text file (TUM,
+/// hloc's results and query lists), skipping blank lines and `#` comments; line numbers count
+/// every line of the file, so errors point at the right one.
+///
+/// # Errors
+/// I/O errors naming `path`, or the first error `row` returns.
+pub fn for_each_text_row<F>(path: &Path, mut row: F) -> Result<()>
+where
+    F: FnMut(usize, &[&str]) -> Result<()>,
+{
+    let reader = BufReader::new(open(path)?);
+    for (i, line) in reader.lines().enumerate() {
+        let line = line.map_err(|e| Error::io(path, e))?;
+        let text = line.trim();
+        if text.is_empty() || text.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = text.split_whitespace().collect();
+        row(i + 1, &fields)?;
+    }
+    Ok(())
+}
+
+/// Parses a row of exactly `N` numeric fields named `names`; `layout` spells the row for the
+/// error message (e.g. `t tx ty tz qx qy qz qw`).
+///
+/// # Errors
+/// [`Error::Parse`] naming the line, and the field that is not a finite number.
+pub fn parse_numeric_row<const N: usize>(
+    fields: &[&str],
+    names: &[&str; N],
+    layout: &str,
+    path: &Path,
+    line: usize,
+) -> Result<[f64; N]> {
+    if fields.len() != N {
+        return Err(Error::parse(
+            path,
+            line,
+            "row",
+            format!("{} fields, expected {N} ({layout})", fields.len()),
+        ));
+    }
+    let mut v = [0.0; N];
+    for (k, text) in fields.iter().enumerate() {
+        v[k] = parse_f64(text, path, line, names[k])?;
+    }
+    Ok(v)
+}
+
+/// Normalises a quaternion read from a file, refusing one whose norm is more than `tolerance`
+/// away from 1 (an error names the line and the `qw` field).
+///
+/// # Errors
+/// [`Error::Parse`] for a quaternion off unit norm.
+pub fn unit_quaternion_field(
+    q: Quaternion<f64>,
+    tolerance: f64,
+    path: &Path,
+    line: usize,
+) -> Result<UnitQuaternion<f64>> {
+    if (q.norm() - 1.0).abs() > tolerance {
+        return Err(Error::parse(
+            path,
+            line,
+            "qw",
+            format!("quaternion norm {:.6} is not 1", q.norm()),
+        ));
+    }
+    Ok(UnitQuaternion::from_quaternion(q))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -158,5 +232,24 @@ mod tests {
         let e = parse_f64("NaN", p, 3, "ax").unwrap_err().to_string();
         assert!(e.contains("f.csv:3") && e.contains("ax"), "{e}");
         assert!(parse_f64("abc", p, 2, "t").is_err());
+    }
+
+    #[test]
+    fn text_rows_keep_file_line_numbers_past_blanks_and_comments() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("rows.txt");
+        std::fs::write(&p, "# header\n\n1 2\n\n3 x\n").unwrap();
+        let mut seen = Vec::new();
+        let err = for_each_text_row(&p, |line, fields| {
+            let v = parse_numeric_row(fields, &["a", "b"], "a b", &p, line)?;
+            seen.push((line, v));
+            Ok(())
+        })
+        .unwrap_err()
+        .to_string();
+        assert_eq!(seen, vec![(3, [1.0, 2.0])]);
+        assert!(err.contains("rows.txt:5") && err.contains('b'), "{err}");
+        let q = Quaternion::new(2.0, 0.0, 0.0, 0.0);
+        assert!(unit_quaternion_field(q, 1e-3, &p, 1).is_err());
     }
 }

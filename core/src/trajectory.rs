@@ -4,13 +4,15 @@
 //! Trajectory CSV: header `t,step,x,y,heading,step_length`, one row per detected step; metres;
 //! `heading` in radians, counter-clockwise from +x.
 
-use std::io::{BufRead, BufReader, Write};
+use std::io::Write;
 use std::path::Path;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::io::{open, parse_f64, write_atomic};
+use crate::io::{
+    for_each_text_row, open, parse_f64, parse_numeric_row, unit_quaternion_field, write_atomic,
+};
 use crate::{Error, Result};
 
 /// Header of the trajectory CSV.
@@ -142,51 +144,23 @@ pub struct TumPose {
 /// [`Error::Parse`] naming line and field; [`Error::Invalid`] for a file with no pose.
 pub fn read_tum(path: &Path) -> Result<Vec<TumPose>> {
     const FIELDS: [&str; 8] = ["t", "tx", "ty", "tz", "qx", "qy", "qz", "qw"];
-    let reader = BufReader::new(open(path)?);
     let mut poses: Vec<TumPose> = Vec::new();
-    for (i, line) in reader.lines().enumerate() {
-        let line_no = i + 1;
-        let line = line.map_err(|e| Error::io(path, e))?;
-        let text = line.trim();
-        if text.is_empty() || text.starts_with('#') {
-            continue;
-        }
-        let parts: Vec<&str> = text.split_whitespace().collect();
-        if parts.len() != FIELDS.len() {
-            return Err(Error::parse(
-                path,
-                line_no,
-                "row",
-                format!(
-                    "{} fields, expected 8 (t tx ty tz qx qy qz qw)",
-                    parts.len()
-                ),
-            ));
-        }
-        let mut v = [0.0; 8];
-        for (k, p) in parts.iter().enumerate() {
-            v[k] = parse_f64(p, path, line_no, FIELDS[k])?;
-        }
-        let q = Quaternion::new(v[7], v[4], v[5], v[6]);
-        if (q.norm() - 1.0).abs() > 1e-2 {
-            return Err(Error::parse(
-                path,
-                line_no,
-                "qw",
-                format!("quaternion norm {:.4} is not 1", q.norm()),
-            ));
-        }
+    for_each_text_row(path, |line, parts| {
+        let v = parse_numeric_row(parts, &FIELDS, "t tx ty tz qx qy qz qw", path, line)?;
+        let rotation =
+            unit_quaternion_field(Quaternion::new(v[7], v[4], v[5], v[6]), 1e-2, path, line)?;
         if let Some(prev) = poses.last() {
             if v[0] <= prev.t {
-                return Err(Error::parse(path, line_no, "t", "timestamps must increase"));
+                return Err(Error::parse(path, line, "t", "timestamps must increase"));
             }
         }
         poses.push(TumPose {
             t: v[0],
             position: Vector3::new(v[1], v[2], v[3]),
-            rotation: UnitQuaternion::from_quaternion(q),
+            rotation,
         });
-    }
+        Ok(())
+    })?;
     if poses.is_empty() {
         return Err(Error::invalid(path, "no poses"));
     }

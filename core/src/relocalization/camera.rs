@@ -7,11 +7,11 @@
 //! Pixel coordinates follow COLMAP (top-left pixel centre at `(0.5, 0.5)`), as the keypoints
 //! do; OpenCV's PnP only needs the two to agree.
 
-use std::io::{BufRead, BufReader};
 use std::path::Path;
 
 use nalgebra::{Matrix3, Point3};
 
+use crate::io::for_each_text_row;
 use crate::{Error, Result};
 
 /// A camera for PnP: size, pinhole intrinsics and OpenCV distortion `(k1, k2, p1, p2)`.
@@ -192,27 +192,21 @@ impl QueryCamera {
 /// # Errors
 /// [`Error::Io`] when unreadable, [`Error::Parse`] naming the line and field.
 pub fn read_queries_with_intrinsics(path: &Path) -> Result<Vec<(String, QueryCamera)>> {
-    let reader = BufReader::new(crate::io::open(path)?);
     let mut out = Vec::new();
-    for (i, line) in reader.lines().enumerate() {
-        let line = line.map_err(|e| Error::io(path, e))?;
-        let text = line.trim();
-        if text.is_empty() || text.starts_with('#') {
-            continue;
-        }
-        let parts: Vec<&str> = text.split_whitespace().collect();
+    for_each_text_row(path, |line, parts| {
         if parts.len() < 5 {
             return Err(Error::parse(
                 path,
-                i + 1,
+                line,
                 "row",
                 "expected `name MODEL WIDTH HEIGHT PARAMS...`",
             ));
         }
         let cam = QueryCamera::from_fields(&parts[1..])
-            .map_err(|m| Error::parse(path, i + 1, "camera", m))?;
+            .map_err(|m| Error::parse(path, line, "camera", m))?;
         out.push((parts[0].to_string(), cam));
-    }
+        Ok(())
+    })?;
     if out.is_empty() {
         return Err(Error::invalid(path, "no queries"));
     }

@@ -1,12 +1,12 @@
 //! hloc's localization results file: one `name qw qx qy qz tx ty tz` line per localized image,
 //! `cam_from_world` as COLMAP writes image poses (space separated, `#` comments allowed).
 
-use std::io::{BufRead, BufReader, Write};
+use std::io::Write;
 use std::path::Path;
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Quaternion, Translation3};
 
-use crate::io::{parse_f64, write_atomic};
+use crate::io::{for_each_text_row, parse_numeric_row, unit_quaternion_field, write_atomic};
 use crate::{Error, Result};
 
 /// One line of a results file.
@@ -44,51 +44,29 @@ pub fn write_results(path: &Path, images: &[LocalizedImage]) -> Result<()> {
 /// [`Error::Parse`] naming line and field (a quaternion off unit norm by more than 1e-3 too).
 pub fn read_results(path: &Path) -> Result<Vec<LocalizedImage>> {
     const FIELDS: [&str; 7] = ["qw", "qx", "qy", "qz", "tx", "ty", "tz"];
-    let reader = BufReader::new(crate::io::open(path)?);
+    const LAYOUT: &str = "name qw qx qy qz tx ty tz";
     let mut out = Vec::new();
-    for (i, line) in reader.lines().enumerate() {
-        let line_no = i + 1;
-        let line = line.map_err(|e| Error::io(path, e))?;
-        let text = line.trim();
-        if text.is_empty() || text.starts_with('#') {
-            continue;
-        }
-        let parts: Vec<&str> = text.split_whitespace().collect();
-        if parts.len() != 8 {
+    for_each_text_row(path, |line, parts| {
+        let Some((name, numbers)) = parts.split_first() else {
+            return Ok(());
+        };
+        if numbers.len() != FIELDS.len() {
             return Err(Error::parse(
                 path,
-                line_no,
+                line,
                 "row",
-                format!(
-                    "{} fields, expected 8 (name qw qx qy qz tx ty tz)",
-                    parts.len()
-                ),
+                format!("{} fields, expected 8 ({LAYOUT})", parts.len()),
             ));
         }
-        let mut v = [0.0; 7];
-        for (k, p) in parts[1..].iter().enumerate() {
-            v[k] = parse_f64(p, path, line_no, FIELDS[k])?;
-            if !v[k].is_finite() {
-                return Err(Error::parse(path, line_no, FIELDS[k], "not finite"));
-            }
-        }
-        let q = Quaternion::new(v[0], v[1], v[2], v[3]);
-        if (q.norm() - 1.0).abs() > 1e-3 {
-            return Err(Error::parse(
-                path,
-                line_no,
-                "qw",
-                format!("quaternion norm {:.6} is not 1", q.norm()),
-            ));
-        }
+        let v = parse_numeric_row(numbers, &FIELDS, LAYOUT, path, line)?;
+        let rotation =
+            unit_quaternion_field(Quaternion::new(v[0], v[1], v[2], v[3]), 1e-3, path, line)?;
         out.push(LocalizedImage {
-            name: parts[0].to_string(),
-            cam_from_world: Isometry3::from_parts(
-                Translation3::new(v[4], v[5], v[6]),
-                UnitQuaternion::from_quaternion(q),
-            ),
+            name: (*name).to_string(),
+            cam_from_world: Isometry3::from_parts(Translation3::new(v[4], v[5], v[6]), rotation),
         });
-    }
+        Ok(())
+    })?;
     Ok(out)
 }
 
@@ -96,6 +74,7 @@ pub fn read_results(path: &Path) -> Result<Vec<LocalizedImage>> {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use nalgebra::UnitQuaternion;
 
     #[test]
     fn round_trip_and_errors() {
