@@ -38,6 +38,8 @@ enum Command {
     Localize(cmd::localize::Args),
     /// Recall of localization results against ground truth.
     EvalLoc(cmd::eval_loc::Args),
+    /// A degraded copy of a photo stream (photos replaced, blacked out) for robustness runs.
+    DegradePhotos(cmd::degrade_photos::Args),
     /// The whole pipeline on a built-in scenario: simulate, build-map, run --map, eval, report.
     Demo(cmd::demo::Args),
 }
@@ -56,6 +58,7 @@ fn main() -> ExitCode {
         Command::MapInfo(args) => cmd::map_info::execute(args),
         Command::Localize(args) => cmd::localize::execute(args),
         Command::EvalLoc(args) => cmd::eval_loc::execute(args),
+        Command::DegradePhotos(args) => cmd::degrade_photos::execute(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

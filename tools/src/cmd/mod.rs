@@ -1,6 +1,7 @@
 //! One module per subcommand: argument struct and the call into the library.
 pub mod build_map;
 pub mod calibrate;
+pub mod degrade_photos;
 pub mod demo;
 pub mod eval;
 pub mod eval_loc;
