@@ -86,7 +86,9 @@ fn expect_failure(dir: &Path, extra: &[&str], model: &Path, images: &Path, needl
         .expect("ls")
         .filter_map(|e| e.ok())
         .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| !["model", "images", "tags.csv", "database.db"].contains(&n.as_str()))
+        .filter(|n| {
+            !["model", "images", "tags.csv", "database.db", "exclude.txt"].contains(&n.as_str())
+        })
         .collect();
     assert!(left.is_empty(), "left behind: {left:?}");
 }
@@ -119,6 +121,39 @@ fn images_missing_from_the_folder_are_listed() {
         &model,
         &images,
         "missing from the image folder: b.png",
+    );
+}
+
+#[test]
+fn excluding_an_image_the_model_does_not_have_is_an_error() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (model, images) = fixture(dir.path(), &["a.png", "b.png", "c.png"]);
+    let list = dir.path().join("exclude.txt");
+    std::fs::write(&list, "b.png\nz.png\n").expect("write");
+    expect_failure(
+        dir.path(),
+        &["--exclude-images", list.to_str().expect("utf8")],
+        &model,
+        &images,
+        "image `z.png` to exclude is not in the model",
+    );
+}
+
+#[test]
+fn excluded_images_are_dropped_before_the_image_check() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (model, images) = fixture(dir.path(), &["a.png", "b.png"]);
+    // b.png is missing from the folder but excluded: the build goes on to the features and
+    // fails on a.png, an empty file, instead of listing b.png as missing.
+    std::fs::remove_file(images.join("b.png")).expect("rm");
+    let list = dir.path().join("exclude.txt");
+    std::fs::write(&list, "b.png\n").expect("write");
+    expect_failure(
+        dir.path(),
+        &["--exclude-images", list.to_str().expect("utf8")],
+        &model,
+        &images,
+        "a.png",
     );
 }
 

@@ -138,6 +138,10 @@ pub struct BuildConfig {
     pub work: Work,
     /// Storage type of the map's descriptors (shards always store f32).
     pub descriptor_type: DescriptorType,
+    /// Model images left out of the map (names as in the model): dropped with their
+    /// observations before anything else ([`crate::colmap::Reconstruction::without_images`]),
+    /// so the map keeps the model's frame and never saw them (hold-out evaluations).
+    pub exclude_images: Vec<String>,
 }
 
 impl BuildConfig {
@@ -155,6 +159,7 @@ impl BuildConfig {
             tag_frame: build_tag_frame_config(),
             work: Work::OneShot,
             descriptor_type: DescriptorType::F32,
+            exclude_images: Vec::new(),
         }
     }
 
@@ -248,6 +253,8 @@ pub enum ProgressEvent {
 pub struct BuildReport {
     /// Database images.
     pub images: usize,
+    /// Model images excluded from the map (`exclude_images`).
+    pub excluded_images: usize,
     /// Images whose features this process extracted and stored.
     pub extracted_images: usize,
     /// Pairs chosen.

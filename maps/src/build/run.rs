@@ -42,6 +42,21 @@ pub fn run(
     let t0 = Instant::now();
     let mut report = BuildReport::default();
     let model = read_model(&config.colmap_dir)?;
+    let model = if config.exclude_images.is_empty() {
+        model
+    } else {
+        let (reduced, removed) = model
+            .without_images(&config.exclude_images)
+            .map_err(|e| Error::invalid(&config.colmap_dir, e))?;
+        info!(
+            images = removed.images,
+            observations = removed.observations,
+            points3d = removed.points3d,
+            "excluded from the model"
+        );
+        report.excluded_images = removed.images;
+        reduced
+    };
     check_images(config, &model)?;
     if let Some(db) = &config.database {
         check_database(db, &model)?;
@@ -513,6 +528,7 @@ fn finish_map(
             "pair_source": report.pair_source,
             "verified_matches": report.verified_matches,
             "frame": frame.report,
+            "excluded_images": config.exclude_images,
         }),
     })?;
     for c in model.cameras.values() {

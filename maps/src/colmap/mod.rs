@@ -11,6 +11,8 @@
 //!   (`*.txt`), the way COLMAP's own reader chooses; [`write_text`] and [`write_binary`] write
 //!   one. Every reader checks cross references (cameras, tracks, names) so a model that loads
 //!   is consistent; a model without 3-D points (poses only) is valid.
+//! - [`Reconstruction::without_images`] drops images and their observations (hold-out
+//!   evaluations: the reduced model keeps the full model's frame).
 //! - Rigs and frames (COLMAP 3.12+): when `rigs.*` and `frames.*` are present they are read
 //!   and kept in [`Reconstruction::rigs`] / [`Reconstruction::frames`], and each image's
 //!   `cam_from_world` is taken from its frame (`sensor_from_rig · rig_from_world`), as COLMAP
@@ -24,6 +26,7 @@ mod binary_write;
 mod camera;
 pub mod database;
 mod model;
+mod subset;
 mod text_read;
 mod text_write;
 
@@ -40,6 +43,7 @@ pub use model::{
     DataId, Frame, Image, ModelStats, Point2D, Point3D, Reconstruction, Rig, RigSensor, SensorId,
     SensorType, TrackElement,
 };
+pub use subset::SubsetReport;
 pub use text_read::{
     parse_cameras_txt, parse_frames_txt, parse_images_txt, parse_points3d_txt, parse_rigs_txt,
 };

@@ -8,6 +8,7 @@ use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use reloc_pdr_core::features::{ExtractorConfig, FeatureKind, MatchConfig};
+use reloc_pdr_core::relocalization::read_query_list;
 use reloc_pdr_maps::build::features::OrtFeatures;
 use reloc_pdr_maps::build::global::VladBackend;
 use reloc_pdr_maps::build::{
@@ -70,6 +71,12 @@ pub struct Args {
     /// Partners matched per database image (the most covisible, or the nearest).
     #[arg(long, default_value_t = DEFAULT_PAIRS_PER_IMAGE)]
     pairs_per_image: usize,
+    /// Leave these model images out of the map (hold-out evaluation): a list as `localize
+    /// --images` reads it (hloc `queries.txt`: one name per line as in the model, or `name
+    /// MODEL W H PARAMS...`). They and their observations are dropped from the COLMAP model
+    /// before the build; the map keeps the model's frame.
+    #[arg(long)]
+    exclude_images: Option<PathBuf>,
 }
 
 /// Default `--max-keypoints` (see docs/ARCHITECTURE.md, "build-map speed").
@@ -137,6 +144,12 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         bail!("--max-keypoints and --pairs-per-image must be at least 1");
     }
     config.pairs.per_image = args.pairs_per_image;
+    if let Some(list) = &args.exclude_images {
+        config.exclude_images = read_query_list(list, None)?
+            .into_iter()
+            .map(|q| q.name)
+            .collect();
+    }
     if args.f16 {
         config.descriptor_type = DescriptorType::F16;
     }
@@ -170,15 +183,26 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
 
     let n = report.images.max(1) as f64;
     println!(
-        "{}: {} images, {} pairs ({:?}), {} of {} putative matches verified in {} pairs",
+        "{}: {} images{}, {} pairs ({:?}), {} of {} putative matches verified in {} pairs",
         args.out.display(),
         report.images,
+        if report.excluded_images > 0 {
+            format!(" ({} excluded)", report.excluded_images)
+        } else {
+            String::new()
+        },
         report.pairs,
         report.pair_source,
         report.verified_matches,
         report.putative_matches,
         report.verified_pairs
     );
+    if report.putative_matches > 0 {
+        println!(
+            "  matching preset inlier ratio {:.3} (verified / putative matches over the pairs)",
+            report.verified_matches as f64 / report.putative_matches as f64
+        );
+    }
     for (stage, s) in &report.seconds {
         println!("  {:<20} {:8.1} s", stage.label(), s);
     }
@@ -202,7 +226,9 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     );
     match report.scale {
         Some(scale) => println!("  scale {scale:.6} m per COLMAP unit, {} tags", report.tags),
-        None => println!("  no metric scale (no tags given)"),
+        None => println!(
+            "  no metric scale (no tags given): the map is in the COLMAP model's frame and units"
+        ),
     }
     if let Some(g) = report.gravity_error_deg {
         println!("  gravity vs surveyed frame {g:.3} deg");

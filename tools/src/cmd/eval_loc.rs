@@ -110,6 +110,12 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         report.median_position_m,
         report.median_rotation_deg
     );
+    if args.colmap.is_some() && !map.as_ref().is_some_and(|m| m.meta().scale_known) {
+        println!(
+            "  errors in the COLMAP model's units, not metres (no map with a metric scale given); \
+             the recall thresholds below are in those units too"
+        );
+    }
     for (m, d, f) in &report.recall {
         println!("  recall ({m} m, {d} deg): {:.1} %", 100.0 * f);
     }

@@ -69,7 +69,9 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     }
     match scale {
         Some(v) => println!("  scale {v:.6} m per COLMAP unit, {} tags", s.tags),
-        None => println!("  no metric scale"),
+        None => println!(
+            "  no metric scale: the map is in its COLMAP model's frame and units (built without tags)"
+        ),
     }
     if let Some(g) = m.gravity_error_deg {
         println!("  gravity error {g:.3} deg");
