@@ -12,7 +12,7 @@ use reloc_pdr_core::features::ExtractorConfig;
 use reloc_pdr_core::fusion::observations::write_observations;
 use reloc_pdr_core::relocalization::{
     localize_all, median_p90, read_clock_offset, read_query_list, write_log, write_results,
-    BatchQuery, LocalizedImage, PositionPrior, QueryCamera, RelocConfig, Relocalizer,
+    BatchQuery, LocalizedImage, PnpConfig, PositionPrior, QueryCamera, RelocConfig, Relocalizer,
 };
 use reloc_pdr_core::trajectory::read_tum;
 use reloc_pdr_eval::localization::interpolate;
@@ -70,6 +70,9 @@ pub struct Args {
     /// Aliasing check: largest viewing-direction angle to it, degrees.
     #[arg(long, default_value_t = 60.0)]
     alias_angle: f64,
+    /// PnP RANSAC inlier threshold, pixels at the query image's resolution.
+    #[arg(long, default_value_t = PnpConfig::default().max_error_px)]
+    pnp_threshold: f64,
     /// Localize only every N-th listed photo.
     #[arg(long, default_value_t = 1)]
     every: usize,
@@ -107,6 +110,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         max_cluster: args.max_cluster,
         ..RelocConfig::default()
     };
+    config.pnp.max_error_px = args.pnp_threshold;
     if args.no_aliasing_check {
         config.aliasing = None;
     } else if let Some(a) = config.aliasing.as_mut() {
