@@ -439,7 +439,7 @@ fn finish_map(
         .iter()
         .map(|(id, f)| (*id, f.keypoints.len()))
         .collect();
-    let (tracks, conflicts) = build_tracks(&counts, matches);
+    let (tracks, refused_joins) = build_tracks(&counts, matches);
     progress(ProgressEvent::Start(Stage::Triangulate, 1));
     let view_of = |id: u32| view(model, id);
     let keypoint = |o: crate::store::Observation| {
@@ -447,19 +447,21 @@ fn finish_map(
             .get(&o.image_id)
             .and_then(|f| f.keypoints.get(o.keypoint_idx as usize).copied())
     };
-    let tri = triangulate_tracks(&tracks, &view_of, &keypoint, &config.triangulation);
+    let (points, stats) = triangulate_tracks(&tracks, &view_of, &keypoint, &config.triangulation);
     progress(ProgressEvent::Finish(Stage::Triangulate));
-    let points: Vec<_> = tri.into_iter().flatten().collect();
+    info!(
+        points = points.len(),
+        tracks = tracks.len(),
+        refused_joins,
+        "triangulated"
+    );
     report.triangulation = Some(TriangulationStats {
-        tracks: tracks.len(),
-        conflicting_tracks: conflicts,
-        points: points.len(),
-        rejected: tracks.len() - points.len(),
+        refused_joins,
+        ..stats
     });
     report
         .seconds
         .push((Stage::Triangulate, t.elapsed().as_secs_f64()));
-    info!(points = points.len(), tracks = tracks.len(), "triangulated");
 
     // World frame.
     let t = Instant::now();
