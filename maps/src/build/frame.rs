@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use nalgebra::{Point3, Vector3};
 
 use reloc_pdr_core::geometry::Similarity;
-use reloc_pdr_core::Result;
+use reloc_pdr_core::{Error, Result};
 
 use super::{BuildConfig, FrameSource};
 use crate::colmap::Reconstruction;
@@ -59,7 +59,8 @@ pub fn prepare_frame(config: &BuildConfig) -> Result<Option<FrameInput>> {
 /// Detects the tags in every database image and derives the frame.
 ///
 /// # Errors
-/// Unreadable images, no usable tag, a failed world fit.
+/// Unreadable images, no tag detected in any image (naming the image folder), no usable tag,
+/// a failed world fit.
 pub fn recover_frame(
     config: &BuildConfig,
     model: &Reconstruction,
@@ -88,6 +89,17 @@ pub fn recover_frame(
         .into_iter()
         .zip(detect_files(&paths, &detector)?)
         .collect();
+    if detections.values().all(Vec::is_empty) {
+        return Err(Error::invalid(
+            &config.images_dir,
+            format!(
+                "no {} AprilTag found in any of the {} database images: --tags / --tag-size \
+                 need tags in the mapping images (without either the map keeps the COLMAP frame)",
+                input.family.name(),
+                detections.len()
+            ),
+        ));
+    }
     let views = views_from_detections(model, &detections, |cam, px| cam.pixel_to_normalized(px))?;
     let cameras: Vec<_> = model.images.values().map(|im| im.cam_from_world).collect();
     let report = estimate_tag_frame(&views, &cameras, &input.scale, &config.tag_frame)?;

@@ -8,7 +8,8 @@
 //!    ([`verify`]);
 //! 5. join the matches into tracks and triangulate them with the known poses
 //!    ([`triangulate`], native);
-//! 6. the world frame (scale, gravity, marker frame) from AprilTags;
+//! 6. the world frame (scale, gravity, marker frame) from AprilTags (run right after step 1,
+//!    so that a build without usable tags fails before the feature work);
 //! 7. global descriptors for retrieval, covisibility of the new 3-D points;
 //! 8. the store ([`crate::store`]), written to a temporary file and renamed at the end.
 //!

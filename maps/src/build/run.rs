@@ -11,7 +11,7 @@ use tracing::info;
 use reloc_pdr_core::geometry::Similarity;
 use reloc_pdr_core::{Error, Result};
 
-use super::frame::{prepare_frame, recover_frame, FrameInput, WorldFrame};
+use super::frame::{prepare_frame, recover_frame, WorldFrame};
 use super::pairs::{select_pairs, shared_point_counts};
 use super::shard::ShardSpec;
 use super::triangulate::{build_tracks, triangulate_tracks, TriangulationStats};
@@ -53,72 +53,73 @@ pub fn run(
     report.pairs = pairs.len();
     report.pair_source = Some(source);
     info!(pairs = pairs.len(), ?source, "pairs chosen");
+    if let Work::Shard(spec) = &config.work {
+        let owners = ShardSpec::owners(&ids, spec.count);
+        let stored: BTreeSet<u32> = spec.owned_images(&ids).into_iter().collect();
+        let mine: Vec<(u32, u32)> = pairs
+            .iter()
+            .copied()
+            .filter(|(a, _)| owners.get(a) == Some(&spec.index))
+            .collect();
+        let (f, m) = extract_and_match(
+            config,
+            &model,
+            &stored,
+            &mine,
+            features,
+            progress,
+            &mut report,
+        )?;
+        let f: BTreeMap<u32, ImageFeatures> = f
+            .into_iter()
+            .filter(|(id, _)| stored.contains(id))
+            .collect();
+        report.extracted_images = f.len();
+        let t = Instant::now();
+        write_shard(config, *spec, &model, features, &f, &m)?;
+        report
+            .seconds
+            .push((Stage::Store, t.elapsed().as_secs_f64()));
+        report.total_seconds = t0.elapsed().as_secs_f64();
+        return Ok(report);
+    }
 
-    let (feats, matches) = match &config.work {
-        Work::Merge(shards) => {
-            let t = Instant::now();
-            let loaded = load_shards(shards, &model, features, progress)?;
-            report
-                .seconds
-                .push((Stage::LoadShards, t.elapsed().as_secs_f64()));
-            loaded
-        }
-        Work::OneShot => {
-            let stored: BTreeSet<u32> = ids.iter().copied().collect();
-            extract_and_match(
-                config,
-                &model,
-                &stored,
-                &pairs,
-                features,
-                progress,
-                &mut report,
-            )?
-        }
-        Work::Shard(spec) => {
-            let owners = ShardSpec::owners(&ids, spec.count);
-            let stored: BTreeSet<u32> = spec.owned_images(&ids).into_iter().collect();
-            let mine: Vec<(u32, u32)> = pairs
-                .iter()
-                .copied()
-                .filter(|(a, _)| owners.get(a) == Some(&spec.index))
-                .collect();
-            let (f, m) = extract_and_match(
-                config,
-                &model,
-                &stored,
-                &mine,
-                features,
-                progress,
-                &mut report,
-            )?;
-            let f: BTreeMap<u32, ImageFeatures> = f
-                .into_iter()
-                .filter(|(id, _)| stored.contains(id))
-                .collect();
-            report.extracted_images = f.len();
-            let t = Instant::now();
-            write_shard(config, *spec, &model, features, &f, &m)?;
-            report
-                .seconds
-                .push((Stage::Store, t.elapsed().as_secs_f64()));
-            report.total_seconds = t0.elapsed().as_secs_f64();
-            return Ok(report);
-        }
+    // The world frame first (tags are found in seconds): a build that will fail for lack of
+    // tags fails before the long feature and matching work.
+    let t = Instant::now();
+    progress(ProgressEvent::Start(Stage::Frame, 1));
+    let frame = recover_frame(config, &model, frame_input.as_ref())?;
+    progress(ProgressEvent::Finish(Stage::Frame));
+    report
+        .seconds
+        .push((Stage::Frame, t.elapsed().as_secs_f64()));
+    report.scale = frame.scale_known.then_some(frame.world_from_colmap.scale);
+    report.gravity_error_deg = frame.gravity_error_deg;
+    report.tags = frame.tags.len();
+
+    let (feats, matches) = if let Work::Merge(shards) = &config.work {
+        let t = Instant::now();
+        let loaded = load_shards(shards, &model, features, progress)?;
+        report
+            .seconds
+            .push((Stage::LoadShards, t.elapsed().as_secs_f64()));
+        loaded
+    } else {
+        let stored: BTreeSet<u32> = ids.iter().copied().collect();
+        extract_and_match(
+            config,
+            &model,
+            &stored,
+            &pairs,
+            features,
+            progress,
+            &mut report,
+        )?
     };
     report.verified_pairs = matches.len();
     report.verified_matches = matches.iter().map(|m| m.pairs.len()).sum();
     finish_map(
-        config,
-        &model,
-        frame_input.as_ref(),
-        &feats,
-        &matches,
-        features,
-        global,
-        progress,
-        report,
-        t0,
+        config, &model, &frame, &feats, &matches, features, global, progress, report, t0,
     )
 }
 
@@ -424,7 +425,7 @@ fn pose_in_world(
 fn finish_map(
     config: &BuildConfig,
     model: &Reconstruction,
-    frame_input: Option<&FrameInput>,
+    frame: &WorldFrame,
     feats: &BTreeMap<u32, ImageFeatures>,
     matches: &[MatchRecord],
     features: &dyn FeatureBackend,
@@ -462,18 +463,6 @@ fn finish_map(
     report
         .seconds
         .push((Stage::Triangulate, t.elapsed().as_secs_f64()));
-
-    // World frame.
-    let t = Instant::now();
-    progress(ProgressEvent::Start(Stage::Frame, 1));
-    let frame: WorldFrame = recover_frame(config, model, frame_input)?;
-    progress(ProgressEvent::Finish(Stage::Frame));
-    report
-        .seconds
-        .push((Stage::Frame, t.elapsed().as_secs_f64()));
-    report.scale = frame.scale_known.then_some(frame.world_from_colmap.scale);
-    report.gravity_error_deg = frame.gravity_error_deg;
-    report.tags = frame.tags.len();
 
     // Global descriptors.
     let t = Instant::now();
