@@ -141,3 +141,58 @@ pub fn recover_frame(
         report: serde_json::to_value(&report).unwrap_or(serde_json::Value::Null),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::colmap::{Camera, CameraModel, Image};
+
+    #[test]
+    fn images_without_tags_are_a_clear_error() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let mut model = Reconstruction::default();
+        model.cameras.insert(
+            1,
+            Camera {
+                camera_id: 1,
+                model: CameraModel::Pinhole,
+                width: 64,
+                height: 48,
+                params: vec![50.0, 50.0, 32.0, 24.0],
+            },
+        );
+        for id in 1..=3u32 {
+            let name = format!("{id}.png");
+            image::GrayImage::from_pixel(64, 48, image::Luma([128u8]))
+                .save(dir.path().join(&name))
+                .expect("png");
+            model.images.insert(
+                id,
+                Image {
+                    image_id: id,
+                    cam_from_world: Default::default(),
+                    camera_id: 1,
+                    name,
+                    points2d: Vec::new(),
+                },
+            );
+        }
+        let mut config = BuildConfig::new(
+            &dir.path().join("model"),
+            dir.path(),
+            &dir.path().join("m.db"),
+        );
+        config.frame = FrameSource::TagSize {
+            size: 0.16,
+            family: "tag36h11".into(),
+        };
+        let input = prepare_frame(&config).expect("input");
+        let e = recover_frame(&config, &model, input.as_ref()).expect_err("no tags");
+        let text = e.to_string();
+        assert!(
+            text.contains("no tag36h11 AprilTag found in any of the 3"),
+            "{text}"
+        );
+        assert!(text.contains(&dir.path().display().to_string()), "{text}");
+    }
+}

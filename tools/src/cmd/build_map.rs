@@ -200,6 +200,19 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         "  {} 3-D points, mean track length {:.2}, mean reprojection error {:.2} px",
         s.points3d, s.mean_track_length, s.mean_reprojection_error_px
     );
+    if let Some(t) = &report.triangulation {
+        println!(
+            "  {} tracks ({} joins refused: two keypoints of one image), {} split into several points; \
+             {} without a point (angle {}, behind a camera {}, reprojection {})",
+            t.tracks,
+            t.refused_joins,
+            t.split_tracks,
+            t.rejected,
+            t.rejected_angle,
+            t.rejected_cheirality,
+            t.rejected_reprojection
+        );
+    }
     match report.scale {
         Some(scale) => println!("  scale {scale:.6} m per COLMAP unit, {} tags", report.tags),
         None => println!("  no metric scale (no tags given)"),
