@@ -14,7 +14,7 @@ use reloc_pdr_core::{Error, Result};
 use super::frame::{prepare_frame, recover_frame, WorldFrame};
 use super::pairs::{select_pairs, shared_point_counts};
 use super::shard::ShardSpec;
-use super::triangulate::{build_tracks, triangulate_tracks, TriangulationStats};
+use super::triangulate::{build_tracks, triangulate_tracks};
 use super::verify::verify_with_poses;
 use super::view::View;
 use super::{BuildConfig, BuildReport, FeatureBackend, GlobalBackend, ProgressEvent, Stage, Work};
@@ -440,7 +440,7 @@ fn finish_map(
         .iter()
         .map(|(id, f)| (*id, f.keypoints.len()))
         .collect();
-    let (tracks, refused_joins) = build_tracks(&counts, matches);
+    let tracks = build_tracks(&counts, matches);
     progress(ProgressEvent::Start(Stage::Triangulate, 1));
     let view_of = |id: u32| view(model, id);
     let keypoint = |o: crate::store::Observation| {
@@ -450,16 +450,8 @@ fn finish_map(
     };
     let (points, stats) = triangulate_tracks(&tracks, &view_of, &keypoint, &config.triangulation);
     progress(ProgressEvent::Finish(Stage::Triangulate));
-    info!(
-        points = points.len(),
-        tracks = tracks.len(),
-        refused_joins,
-        "triangulated"
-    );
-    report.triangulation = Some(TriangulationStats {
-        refused_joins,
-        ..stats
-    });
+    info!(?stats, "triangulated");
+    report.triangulation = Some(stats);
     report
         .seconds
         .push((Stage::Triangulate, t.elapsed().as_secs_f64()));

@@ -16,6 +16,11 @@
 //! between its rays still reaches `min_angle_deg`. The observations left over are triangulated
 //! again the same way, so a track that joined two 3-D points through one wrong but
 //! epipolar-consistent match yields both points instead of none.
+//!
+//! Last, COLMAP's track merging and completion over the refused joins: an observation a refused
+//! join pointed to joins a point that reprojects within the threshold there (and has no
+//! observation in that image yet), and two points joined by a refused match become one when the
+//! point re-solved from both explains every observation.
 
 use std::collections::BTreeMap;
 
@@ -87,6 +92,10 @@ pub struct TriangulationStats {
     /// Rejected tracks: no point reprojected within the threshold in two cameras (or the
     /// refined consensus lost its angle).
     pub rejected_reprojection: usize,
+    /// Points merged into another over a refused join.
+    pub merged_points: usize,
+    /// Observations added to a point over a refused join.
+    pub completed_observations: usize,
 }
 
 fn find(parent: &mut [u32], mut x: u32) -> u32 {
@@ -111,13 +120,20 @@ fn intersects(a: &[u32], b: &[u32]) -> bool {
     false
 }
 
+/// Tracks joined from matches, and the matches whose join was refused.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Tracks {
+    /// Each track's observations, sorted (at most one per image); tracks sorted by their first
+    /// observation.
+    pub tracks: Vec<Vec<Observation>>,
+    /// The matches left out (two keypoints of one image would have shared a track), in the
+    /// order they were met.
+    pub refused: Vec<[Observation; 2]>,
+}
+
 /// Joins matches into tracks (see the module docs). `keypoint_counts[image_id]` gives each
-/// image's keypoint count. Returns each track's observations sorted (at most one per image),
-/// tracks sorted by their first observation, and the number of refused joins.
-pub fn build_tracks(
-    keypoint_counts: &BTreeMap<u32, usize>,
-    matches: &[MatchRecord],
-) -> (Vec<Vec<Observation>>, usize) {
+/// image's keypoint count.
+pub fn build_tracks(keypoint_counts: &BTreeMap<u32, usize>, matches: &[MatchRecord]) -> Tracks {
     let mut base = BTreeMap::new();
     let mut nodes = Vec::new();
     for (&id, &n) in keypoint_counts {
@@ -133,7 +149,7 @@ pub fn build_tracks(
     let mut used = vec![false; nodes.len()];
     let mut order: Vec<&MatchRecord> = matches.iter().collect();
     order.sort_by_key(|m| (std::cmp::Reverse(m.pairs.len()), m.image_id1, m.image_id2));
-    let mut refused = 0;
+    let mut refused = Vec::new();
     for m in order {
         let (Some(&b1), Some(&b2)) = (base.get(&m.image_id1), base.get(&m.image_id2)) else {
             continue;
@@ -158,7 +174,7 @@ pub fn build_tracks(
             };
             let (sx, sy) = (set(rx, &mut images), set(ry, &mut images));
             if intersects(&sx, &sy) {
-                refused += 1;
+                refused.push([nodes[x as usize], nodes[y as usize]]);
                 images[rx as usize] = sx;
                 images[ry as usize] = sy;
                 continue;
@@ -189,7 +205,7 @@ pub fn build_tracks(
         })
         .collect();
     tracks.sort();
-    (tracks, refused)
+    Tracks { tracks, refused }
 }
 
 /// Linear triangulation (DLT) from normalised coordinates.
@@ -453,10 +469,123 @@ where
     }
 }
 
-/// Triangulates every track in parallel; points in track order (deterministic), with the
-/// figures of the run (`refused_joins` left for the caller of [`build_tracks`]).
+/// COLMAP's track merging and completion over the refused joins: for a refused match `(x, y)`
+/// where `x` is in a point `P`, `y` joins `P` when it is in no point, `P` has no observation in
+/// its image and `P` reprojects within the threshold there; when `y` is in another point `Q`
+/// with no image in common, `P` and `Q` become one point when the point re-solved from both
+/// reprojects within the threshold in every observation. Returns (merges, completions).
+fn merge_and_complete<'a, F>(
+    points: &mut [Option<Triangulated>],
+    refused: &[[Observation; 2]],
+    view_of: &F,
+    keypoint: &(dyn Fn(Observation) -> Option<[f32; 2]> + Sync),
+    config: &TriangulationConfig,
+) -> (usize, usize)
+where
+    F: Fn(u32) -> Option<View<'a>> + Sync,
+{
+    let item = |obs: Observation| -> Option<Item<'a>> {
+        let view = view_of(obs.image_id)?;
+        let px = keypoint(obs)?;
+        let normalized = view.normalized(px)?;
+        Some(Item {
+            obs,
+            view,
+            px,
+            normalized,
+        })
+    };
+    let mut point_of: BTreeMap<Observation, usize> = points
+        .iter()
+        .enumerate()
+        .filter_map(|(k, p)| Some((k, p.as_ref()?)))
+        .flat_map(|(k, p)| p.track.iter().map(move |&o| (o, k)))
+        .collect();
+    let (mut merges, mut completions) = (0, 0);
+    for &[a, b] in refused {
+        for (x, y) in [(a, b), (b, a)] {
+            let Some(&p) = point_of.get(&x) else {
+                continue;
+            };
+            let q = point_of.get(&y).copied();
+            if q == Some(p) {
+                continue;
+            }
+            let Some(pt) = points[p].as_ref() else {
+                continue;
+            };
+            let shares_image = |track: &[Observation]| {
+                track
+                    .iter()
+                    .any(|o| pt.track.iter().any(|t| t.image_id == o.image_id))
+            };
+            match q {
+                None => {
+                    if shares_image(&[y]) {
+                        continue;
+                    }
+                    let Some(it) = item(y) else { continue };
+                    let Some(e) = it
+                        .error(&pt.xyz)
+                        .filter(|&e| e <= config.max_reprojection_px)
+                    else {
+                        continue;
+                    };
+                    let Some(pt) = points[p].as_mut() else {
+                        continue;
+                    };
+                    let n = pt.track.len() as f64;
+                    pt.error = (pt.error * n + e) / (n + 1.0);
+                    pt.track.push(y);
+                    pt.track.sort();
+                    point_of.insert(y, p);
+                    completions += 1;
+                }
+                Some(q) => {
+                    let Some(other) = points[q].as_ref() else {
+                        continue;
+                    };
+                    if shares_image(&other.track) {
+                        continue;
+                    }
+                    let items: Option<Vec<Item<'a>>> = pt
+                        .track
+                        .iter()
+                        .chain(&other.track)
+                        .map(|&o| item(o))
+                        .collect();
+                    let Some(items) = items else { continue };
+                    let all: Vec<usize> = (0..items.len()).collect();
+                    let Some(xyz) = solve(&items, &all, config.refine_iterations) else {
+                        continue;
+                    };
+                    let (inliers, sum) = consensus(&items, &xyz, config.max_reprojection_px);
+                    if inliers.len() != items.len() {
+                        continue;
+                    }
+                    let mut track: Vec<Observation> = items.iter().map(|i| i.obs).collect();
+                    track.sort();
+                    for o in &track {
+                        point_of.insert(*o, p);
+                    }
+                    points[p] = Some(Triangulated {
+                        xyz,
+                        error: sum / track.len() as f64,
+                        track,
+                    });
+                    points[q] = None;
+                    merges += 1;
+                }
+            }
+        }
+    }
+    (merges, completions)
+}
+
+/// Triangulates every track in parallel, then merges and completes points over the refused
+/// joins; points in track order (deterministic), with the figures of the run.
 pub fn triangulate_tracks<'a, F>(
-    tracks: &[Vec<Observation>],
+    tracks: &Tracks,
     view_of: &F,
     keypoint: &(dyn Fn(Observation) -> Option<[f32; 2]> + Sync),
     config: &TriangulationConfig,
@@ -465,12 +594,14 @@ where
     F: Fn(u32) -> Option<View<'a>> + Sync,
 {
     let outcomes: Vec<TrackOutcome> = tracks
+        .tracks
         .par_iter()
         .map(|t| triangulate_track(t, view_of, keypoint, config))
         .collect();
     let mut stats = TriangulationStats {
-        tracks: tracks.len(),
-        track_observations: tracks.iter().map(Vec::len).sum(),
+        tracks: tracks.tracks.len(),
+        track_observations: tracks.tracks.iter().map(Vec::len).sum(),
+        refused_joins: tracks.refused.len(),
         ..TriangulationStats::default()
     };
     let mut points = Vec::new();
@@ -486,8 +617,11 @@ where
             Some(Rejection::Reprojection) => stats.rejected_reprojection += 1,
             None => {}
         }
-        points.extend(o.points);
+        points.extend(o.points.into_iter().map(Some));
     }
+    (stats.merged_points, stats.completed_observations) =
+        merge_and_complete(&mut points, &tracks.refused, view_of, keypoint, config);
+    let points: Vec<Triangulated> = points.into_iter().flatten().collect();
     stats.points = points.len();
     stats.point_observations = points.iter().map(|p| p.track.len()).sum();
     (points, stats)
@@ -566,7 +700,7 @@ mod tests {
             let counts: BTreeMap<u32, usize> = (0..self.poses.len() as u32)
                 .map(|i| (i, self.points.len()))
                 .collect();
-            let (tracks, refused) = build_tracks(&counts, matches);
+            let tracks = build_tracks(&counts, matches);
             let view_of = |id: u32| {
                 Some(View {
                     camera: &self.camera,
@@ -574,18 +708,11 @@ mod tests {
                 })
             };
             let keypoint = |o: Observation| self.keypoint(o);
-            let (points, stats) = triangulate_tracks(
+            triangulate_tracks(
                 &tracks,
                 &view_of,
                 &keypoint,
                 &TriangulationConfig::default(),
-            );
-            (
-                points,
-                TriangulationStats {
-                    refused_joins: refused,
-                    ..stats
-                },
             )
         }
 
@@ -660,8 +787,8 @@ mod tests {
     }
 
     /// Swapped matches in one pair would put two keypoints of every image into one track; the
-    /// joins are refused and both points survive, each with at most one wrong observation
-    /// left out.
+    /// joins are refused, both points survive and the completion over the refused joins gives
+    /// each back the observation the swap took.
     #[test]
     fn conflicting_joins_are_refused() {
         let (camera, poses) = rig(6);
@@ -684,8 +811,9 @@ mod tests {
         }
         let (points, stats) = scene.run(&matches);
         assert!(stats.refused_joins > 0);
+        assert!(stats.completed_observations > 0);
         assert_eq!(points.len(), 2 * n);
-        assert!(points.iter().all(|p| p.track.len() >= 5), "{points:?}");
+        assert!(points.iter().all(|p| p.track.len() == 6), "{points:?}");
         scene.assert_exact(&points);
     }
 

@@ -203,14 +203,17 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     if let Some(t) = &report.triangulation {
         println!(
             "  {} tracks ({} joins refused: two keypoints of one image), {} split into several points; \
-             {} without a point (angle {}, behind a camera {}, reprojection {})",
+             {} without a point (angle {}, behind a camera {}, reprojection {}); over the refused joins \
+             {} points merged, {} observations added",
             t.tracks,
             t.refused_joins,
             t.split_tracks,
             t.rejected,
             t.rejected_angle,
             t.rejected_cheirality,
-            t.rejected_reprojection
+            t.rejected_reprojection,
+            t.merged_points,
+            t.completed_observations
         );
     }
     match report.scale {
