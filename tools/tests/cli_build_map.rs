@@ -283,7 +283,7 @@ fn tiny_scenario_map_is_metric_and_shards_equal_one_shot() {
         stats.mean_reprojection_error_px,
         map.meta().gravity_error_deg
     );
-    // 24,762 points since tracks are split instead of dropped (10,335 before).
+    // 24,534 points since tracks are split, merged and completed (10,335 before).
     assert!(stats.points3d > 15000, "{} points", stats.points3d);
     // The goals: scale within 0.5 %, camera centres within 5 cm of the truth (tiny
     // seed 7: +0.006 %, 0.038 m, the export's own drift included).
