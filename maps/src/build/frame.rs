@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use nalgebra::{Point3, Vector3};
 
 use reloc_pdr_core::geometry::Similarity;
-use reloc_pdr_core::Result;
+use reloc_pdr_core::{Error, Result};
 
 use super::{BuildConfig, FrameSource};
 use crate::colmap::Reconstruction;
@@ -59,7 +59,8 @@ pub fn prepare_frame(config: &BuildConfig) -> Result<Option<FrameInput>> {
 /// Detects the tags in every database image and derives the frame.
 ///
 /// # Errors
-/// Unreadable images, no usable tag, a failed world fit.
+/// Unreadable images, no tag detected in any image (naming the image folder), no usable tag,
+/// a failed world fit.
 pub fn recover_frame(
     config: &BuildConfig,
     model: &Reconstruction,
@@ -88,6 +89,17 @@ pub fn recover_frame(
         .into_iter()
         .zip(detect_files(&paths, &detector)?)
         .collect();
+    if detections.values().all(Vec::is_empty) {
+        return Err(Error::invalid(
+            &config.images_dir,
+            format!(
+                "no {} AprilTag found in any of the {} database images: --tags / --tag-size \
+                 need tags in the mapping images (without either the map keeps the COLMAP frame)",
+                input.family.name(),
+                detections.len()
+            ),
+        ));
+    }
     let views = views_from_detections(model, &detections, |cam, px| cam.pixel_to_normalized(px))?;
     let cameras: Vec<_> = model.images.values().map(|im| im.cam_from_world).collect();
     let report = estimate_tag_frame(&views, &cameras, &input.scale, &config.tag_frame)?;
@@ -128,4 +140,59 @@ pub fn recover_frame(
         tags,
         report: serde_json::to_value(&report).unwrap_or(serde_json::Value::Null),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::colmap::{Camera, CameraModel, Image};
+
+    #[test]
+    fn images_without_tags_are_a_clear_error() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let mut model = Reconstruction::default();
+        model.cameras.insert(
+            1,
+            Camera {
+                camera_id: 1,
+                model: CameraModel::Pinhole,
+                width: 64,
+                height: 48,
+                params: vec![50.0, 50.0, 32.0, 24.0],
+            },
+        );
+        for id in 1..=3u32 {
+            let name = format!("{id}.png");
+            image::GrayImage::from_pixel(64, 48, image::Luma([128u8]))
+                .save(dir.path().join(&name))
+                .expect("png");
+            model.images.insert(
+                id,
+                Image {
+                    image_id: id,
+                    cam_from_world: Default::default(),
+                    camera_id: 1,
+                    name,
+                    points2d: Vec::new(),
+                },
+            );
+        }
+        let mut config = BuildConfig::new(
+            &dir.path().join("model"),
+            dir.path(),
+            &dir.path().join("m.db"),
+        );
+        config.frame = FrameSource::TagSize {
+            size: 0.16,
+            family: "tag36h11".into(),
+        };
+        let input = prepare_frame(&config).expect("input");
+        let e = recover_frame(&config, &model, input.as_ref()).expect_err("no tags");
+        let text = e.to_string();
+        assert!(
+            text.contains("no tag36h11 AprilTag found in any of the 3"),
+            "{text}"
+        );
+        assert!(text.contains(&dir.path().display().to_string()), "{text}");
+    }
 }

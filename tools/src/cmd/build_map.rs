@@ -224,6 +224,22 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         "  {} 3-D points, mean track length {:.2}, mean reprojection error {:.2} px",
         s.points3d, s.mean_track_length, s.mean_reprojection_error_px
     );
+    if let Some(t) = &report.triangulation {
+        println!(
+            "  {} tracks ({} joins refused: two keypoints of one image), {} split into several points; \
+             {} without a point (angle {}, behind a camera {}, reprojection {}); over the refused joins \
+             {} points merged, {} observations added",
+            t.tracks,
+            t.refused_joins,
+            t.split_tracks,
+            t.rejected,
+            t.rejected_angle,
+            t.rejected_cheirality,
+            t.rejected_reprojection,
+            t.merged_points,
+            t.completed_observations
+        );
+    }
     match report.scale {
         Some(scale) => println!("  scale {scale:.6} m per COLMAP unit, {} tags", report.tags),
         None => println!(
