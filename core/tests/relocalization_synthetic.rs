@@ -206,6 +206,7 @@ fn build_map(s: &Scene, rng: &mut ChaCha8Rng) -> LocalizationMap {
         vocabulary,
         global,
         covisibility,
+        max_keypoints: None,
     }
 }
 
@@ -316,6 +317,18 @@ fn bad_maps_and_configs_are_errors() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let s = scene(&mut rng);
     let mut map = build_map(&s, &mut rng);
+    // Without a recorded budget, the most keypoints of any database image; a query keeps that many.
+    let most = map
+        .images
+        .iter()
+        .map(|im| im.features.keypoints.len())
+        .max();
+    assert_eq!(map.keypoint_budget(), most);
+    let reloc = Relocalizer::new(Arc::new(map.clone()), RelocConfig::default()).unwrap();
+    assert_eq!(reloc.query_keypoints(), most);
+    map.max_keypoints = Some(123);
+    assert_eq!(map.keypoint_budget(), Some(123));
+    map.max_keypoints = None;
     assert!(Relocalizer::new(
         Arc::new(map.clone()),
         RelocConfig {
@@ -329,4 +342,40 @@ fn bad_maps_and_configs_are_errors() {
         .unwrap_err()
         .to_string();
     assert!(msg.contains("db000.png"), "{msg}");
+}
+
+#[test]
+fn a_query_gets_the_same_pose_on_any_thread_and_in_any_order() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let s = scene(&mut rng);
+    let map = Arc::new(build_map(&s, &mut rng));
+    let reloc = Relocalizer::new(map, RelocConfig::default()).unwrap();
+    let queries: Vec<Features> = (0..6)
+        .map(|k| {
+            let truth = cam_from_world(2.0 + 4.0 * f64::from(k), 0.2, 0.1);
+            // Pixel noise and much clutter: RANSAC works on a low inlier ratio.
+            observe(&s, &truth, &mut rng, 1.5, 3000).0
+        })
+        .collect();
+    let run = |order: &[usize]| {
+        let mut out = vec![None; queries.len()];
+        for &k in order {
+            let o = reloc
+                .localize_features(&queries[k], &camera(), None)
+                .unwrap();
+            out[k] = Some((o.pose, o.rejected, o.clusters));
+        }
+        out
+    };
+    let forward: Vec<usize> = (0..queries.len()).collect();
+    let backward: Vec<usize> = forward.iter().rev().copied().collect();
+    let here = run(&forward);
+    let (a, b) = std::thread::scope(|sc| {
+        let a = sc.spawn(|| run(&backward));
+        let b = sc.spawn(|| run(&forward));
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    assert!(here.iter().flatten().any(|(p, _, _)| p.is_some()));
+    assert_eq!(here, a, "another thread, reverse order");
+    assert_eq!(here, b, "another thread, concurrently");
 }

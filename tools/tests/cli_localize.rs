@@ -1,6 +1,7 @@
 //! `reloc-pdr localize` / `eval-loc`: bad input gives a clear error and no output; with a
 //! simulated scenario and its map (`RELOC_PDR_LOC_SCENARIO`, `RELOC_PDR_LOC_MAP`, e.g. `tiny`
-//! seed 7 and its `build-map --tags` map, too slow to build inside the test), the recall bound.
+//! seed 7 and its `build-map --tags` map, too slow to build inside the test), the recall bound
+//! and identical poses with 1 and 2 workers.
 #![allow(clippy::unwrap_used)]
 
 use std::path::PathBuf;
@@ -91,4 +92,24 @@ fn scenario_recall_bound() {
     let r = v["recall"][1][2].as_f64().unwrap();
     // Measured on tiny seed 7 (all photos): 73.8 % at (0.5 m, 5 deg).
     assert!(r >= 0.6, "recall at (0.5 m, 5 deg) {r}");
+
+    // Reproducible: two workers (each query on whichever is free, one intra-op thread each)
+    // give the same poses, byte for byte, as one worker with two intra-op threads.
+    let out2 = dir.path().join("poses2.txt");
+    let o = bin()
+        .args(["localize", "--every", "6", "--threads", "2", "--map"])
+        .arg(&map)
+        .arg("--images")
+        .arg(scn.join("query/images.csv"))
+        .arg("--out")
+        .arg(&out2)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (a, b) = (
+        std::fs::read_to_string(&out).unwrap(),
+        std::fs::read_to_string(&out2).unwrap(),
+    );
+    assert!(!a.is_empty());
+    assert_eq!(a, b, "poses with 1 and 2 workers differ");
 }

@@ -16,7 +16,15 @@ pub struct PnpConfig {
     pub min_correspondences: usize,
     /// A pose is returned only with at least this many inliers after refinement.
     pub min_inliers: u32,
+    /// RANSAC samples only from this many correspondences, those of the most similar
+    /// descriptors (`None`: from all). Inliers are then counted, and the pose refined, on all
+    /// of them. True matches are the similar ones, so the sample set has a far higher inlier
+    /// ratio: RANSAC needs fewer iterations, each projects fewer points.
+    pub ransac_points: Option<usize>,
 }
+
+/// Default [`PnpConfig::ransac_points`] (chosen on `tiny` seed 7: a training figure).
+pub const RANSAC_POINTS: usize = 200;
 
 impl Default for PnpConfig {
     fn default() -> Self {
@@ -26,6 +34,7 @@ impl Default for PnpConfig {
             confidence: 0.9999,
             min_correspondences: 12,
             min_inliers: 12,
+            ransac_points: Some(RANSAC_POINTS),
         }
     }
 }
@@ -67,6 +76,10 @@ pub struct RelocConfig {
     pub early_stop_inliers: u32,
     /// The aliasing check; `None` turns it off.
     pub aliasing: Option<AliasingCheck>,
+    /// Query keypoints kept (the best-scored); `None` uses the map's budget
+    /// ([`super::LocalizationMap::keypoint_budget`]): more query keypoints than the database
+    /// images have only add matching cost.
+    pub query_keypoints: Option<usize>,
 }
 
 impl Default for RelocConfig {
@@ -79,6 +92,7 @@ impl Default for RelocConfig {
             pnp: PnpConfig::default(),
             early_stop_inliers: 150,
             aliasing: Some(AliasingCheck::default()),
+            query_keypoints: None,
         }
     }
 }
@@ -102,6 +116,12 @@ impl RelocConfig {
         }
         if p.iterations < 1 || !(p.confidence > 0.0 && p.confidence < 1.0) {
             return bad("pnp needs iterations >= 1 and 0 < confidence < 1");
+        }
+        if self.query_keypoints == Some(0) {
+            return bad("query_keypoints must be at least 1");
+        }
+        if p.ransac_points.is_some_and(|n| n < 4) {
+            return bad("pnp.ransac_points must be at least 4");
         }
         if p.min_correspondences < 4 {
             return bad("pnp.min_correspondences must be at least 4");

@@ -64,6 +64,9 @@ pub struct LocalizationMap {
     pub global: GlobalIndex,
     /// Per image, `(other image index, shared 3-D points)`, most shared first.
     pub covisibility: Vec<Vec<(usize, u32)>>,
+    /// Keypoints per image the database features were extracted with (`build-map
+    /// --max-keypoints`), when the map records it.
+    pub max_keypoints: Option<usize>,
 }
 
 impl LocalizationMap {
@@ -134,6 +137,20 @@ impl LocalizationMap {
         Ok(())
     }
 
+    /// The keypoint budget of the database images, which queries should use too (more query
+    /// keypoints than the map has per image only add matching cost): the recorded
+    /// `max_keypoints`, else the most keypoints any database image has (the budget whenever one
+    /// image reached it); `None` for a map without keypoints.
+    pub fn keypoint_budget(&self) -> Option<usize> {
+        self.max_keypoints.or_else(|| {
+            self.images
+                .iter()
+                .map(|im| im.features.keypoints.len())
+                .max()
+                .filter(|&n| n > 0)
+        })
+    }
+
     /// Index of the image with this name.
     pub fn image_by_name(&self, name: &str) -> Option<usize> {
         self.images.iter().position(|im| im.name == name)
@@ -179,6 +196,7 @@ impl LocalizationMap {
             vocabulary: self.vocabulary.clone(),
             global,
             covisibility,
+            max_keypoints: self.max_keypoints,
         })
     }
 }

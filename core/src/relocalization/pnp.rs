@@ -1,6 +1,8 @@
 //! Absolute pose from 2-D/3-D correspondences: OpenCV's `solvePnPRansac` with the AP3P
-//! minimal solver, then Levenberg-Marquardt refinement (`solvePnPRefineLM`) on the inliers, and
-//! the inliers counted again through the refined pose.
+//! minimal solver (on the correspondences of the most similar descriptors when
+//! [`PnpConfig::ransac_points`] caps them), the inliers of its pose among all correspondences,
+//! Levenberg-Marquardt refinement (`solvePnPRefineLM`) on those, and the inliers counted again
+//! through the refined pose.
 
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use opencv::core::{Mat, Point2d, Point3d, TermCriteria, Vector};
@@ -69,29 +71,65 @@ pub fn inliers_of(
         .collect()
 }
 
-/// The camera pose from `world[i]` seen at pixel `image[i]`; `None` when there are too few
-/// correspondences, RANSAC finds no model, or fewer than `config.min_inliers` survive.
+/// The correspondences RANSAC samples from: all, or the `config.ransac_points` of highest
+/// `similarity` (ties: lower index first), in index order.
+fn ransac_subset(similarity: Option<&[f32]>, n: usize, config: &PnpConfig) -> Vec<usize> {
+    match (similarity, config.ransac_points) {
+        (Some(s), Some(m)) if n > m => {
+            let mut order: Vec<usize> = (0..n).collect();
+            order.sort_by(|&a, &b| s[b].total_cmp(&s[a]).then(a.cmp(&b)));
+            order.truncate(m);
+            order.sort_unstable();
+            order
+        }
+        _ => (0..n).collect(),
+    }
+}
+
+fn pose_of(rvec: &Mat, tvec: &Mat) -> Result<Option<Isometry3<f64>>> {
+    let r = vec3(rvec)?;
+    let t = vec3(tvec)?;
+    if !(r.iter().chain(t.iter()).all(|v| v.is_finite())) {
+        return Ok(None);
+    }
+    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_scaled_axis(r));
+    Ok(Some(Isometry3::from_parts(Translation3::from(t), rot)))
+}
+
+/// The camera pose from `world[i]` seen at pixel `image[i]`; `similarity[i]` (descriptor
+/// similarity of the match, higher is better) chooses RANSAC's sample set when
+/// `config.ransac_points` caps it. `None` when there are too few correspondences, RANSAC finds
+/// no model, or fewer than `config.min_inliers` survive.
 ///
 /// # Errors
 /// [`Error::Config`] for slices of different lengths; [`Error::OpenCv`] when OpenCV fails.
 pub fn solve_pnp(
     world: &[Point3<f64>],
     image: &[[f64; 2]],
+    similarity: Option<&[f32]>,
     camera: &QueryCamera,
     config: &PnpConfig,
 ) -> Result<Option<PnpPose>> {
-    if world.len() != image.len() {
+    if world.len() != image.len() || similarity.is_some_and(|s| s.len() != world.len()) {
         return Err(Error::Config(format!(
-            "PnP: {} 3-D points but {} image points",
+            "PnP: {} 3-D points, {} image points, {} similarities",
             world.len(),
-            image.len()
+            image.len(),
+            similarity.map_or(world.len(), <[f32]>::len)
         )));
     }
     if world.len() < config.min_correspondences.max(4) {
         return Ok(None);
     }
-    let obj: Vector<Point3d> = world.iter().map(|p| Point3d::new(p.x, p.y, p.z)).collect();
-    let img: Vector<Point2d> = image.iter().map(|p| Point2d::new(p[0], p[1])).collect();
+    let subset = ransac_subset(similarity, world.len(), config);
+    let obj: Vector<Point3d> = subset
+        .iter()
+        .map(|&i| Point3d::new(world[i].x, world[i].y, world[i].z))
+        .collect();
+    let img: Vector<Point2d> = subset
+        .iter()
+        .map(|&i| Point2d::new(image[i][0], image[i][1]))
+        .collect();
     let (k, d) = camera_mats(camera)?;
     let mut rvec = Mat::default();
     let mut tvec = Mat::default();
@@ -114,16 +152,22 @@ pub fn solve_pnp(
     if !ok || inl.len() < 4 {
         return Ok(None);
     }
-    let sub_obj: Vector<Point3d> = inl
+    let Some(ransac_pose) = pose_of(&rvec, &tvec)? else {
+        return Ok(None);
+    };
+    // Refine on the inliers among all correspondences, not only the sampled ones.
+    let support = inliers_of(&ransac_pose, world, image, camera, config.max_error_px);
+    if support.len() < 4 {
+        return Ok(None);
+    }
+    let sub_obj: Vector<Point3d> = support
         .iter()
-        .map(|i| obj.get(i as usize))
-        .collect::<opencv::Result<_>>()
-        .map_err(cv)?;
-    let sub_img: Vector<Point2d> = inl
+        .map(|&i| Point3d::new(world[i].x, world[i].y, world[i].z))
+        .collect();
+    let sub_img: Vector<Point2d> = support
         .iter()
-        .map(|i| img.get(i as usize))
-        .collect::<opencv::Result<_>>()
-        .map_err(cv)?;
+        .map(|&i| Point2d::new(image[i][0], image[i][1]))
+        .collect();
     let criteria = TermCriteria::new(
         opencv::core::TermCriteria_COUNT + opencv::core::TermCriteria_EPS,
         20,
@@ -134,13 +178,9 @@ pub fn solve_pnp(
         &sub_obj, &sub_img, &k, &d, &mut rvec, &mut tvec, criteria,
     )
     .map_err(cv)?;
-    let r = vec3(&rvec)?;
-    let t = vec3(&tvec)?;
-    if !(r.iter().chain(t.iter()).all(|v| v.is_finite())) {
+    let Some(pose) = pose_of(&rvec, &tvec)? else {
         return Ok(None);
-    }
-    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_scaled_axis(r));
-    let pose = Isometry3::from_parts(Translation3::from(t), rot);
+    };
     let inliers = inliers_of(&pose, world, image, camera, config.max_error_px);
     if (inliers.len() as u32) < config.min_inliers {
         return Ok(None);
@@ -185,7 +225,7 @@ mod tests {
             world.push(w);
             image.push(px);
         }
-        let pose = solve_pnp(&world, &image, &camera, &PnpConfig::default())
+        let pose = solve_pnp(&world, &image, None, &camera, &PnpConfig::default())
             .unwrap()
             .unwrap();
         let dt = (pose.cam_from_world.translation.vector - truth.translation.vector).norm();
@@ -196,12 +236,50 @@ mod tests {
             .to_degrees();
         assert!(dt < 1e-3 && dr < 1e-3, "{dt} m, {dr} deg");
         assert!(pose.inliers.len() >= 200, "{}", pose.inliers.len());
+        // 80 % outliers, 30 iterations: RANSAC samples from the 60 most similar (the true
+        // matches are the similar ones), and the inliers are counted among all correspondences.
+        let mut world2 = world.clone();
+        let mut image2 = image.clone();
+        for _ in 0..800 {
+            world2.push(Point3::new(
+                rnd() * 4.0 - 2.0,
+                rnd() * 3.0 - 1.5,
+                2.0 + rnd() * 6.0,
+            ));
+            image2.push([rnd() * 640.0, rnd() * 480.0]);
+        }
+        let sim: Vec<f32> = (0..world2.len())
+            .map(|i| if i < 300 && i % 3 != 0 { 0.95 } else { 0.85 })
+            .collect();
+        let few = PnpConfig {
+            iterations: 30,
+            ransac_points: Some(60),
+            ..PnpConfig::default()
+        };
+        let pose = solve_pnp(&world2, &image2, Some(&sim), &camera, &few)
+            .unwrap()
+            .unwrap();
+        let dt = (pose.cam_from_world.translation.vector - truth.translation.vector).norm();
+        assert!(dt < 1e-3, "{dt} m");
+        assert!(pose.inliers.len() >= 200, "{}", pose.inliers.len());
+        assert!(solve_pnp(&world2, &image2, Some(&sim[..10]), &camera, &few).is_err());
         // Too few correspondences: no pose, no error.
-        assert!(
-            solve_pnp(&world[..5], &image[..5], &camera, &PnpConfig::default())
-                .unwrap()
-                .is_none()
-        );
-        assert!(solve_pnp(&world[..5], &image[..4], &camera, &PnpConfig::default()).is_err());
+        assert!(solve_pnp(
+            &world[..5],
+            &image[..5],
+            None,
+            &camera,
+            &PnpConfig::default()
+        )
+        .unwrap()
+        .is_none());
+        assert!(solve_pnp(
+            &world[..5],
+            &image[..4],
+            None,
+            &camera,
+            &PnpConfig::default()
+        )
+        .is_err());
     }
 }

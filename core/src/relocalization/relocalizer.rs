@@ -126,6 +126,10 @@ pub struct QueryOutcome {
     pub clusters: Vec<ClusterTrial>,
 }
 
+/// Matches of the query against one database image: `(query keypoint, 3-D point index,
+/// descriptor similarity)`.
+type ImageMatches = Vec<(usize, u32, f32)>;
+
 /// Per database image: the descriptors of its triangulated keypoints and their 3-D points.
 #[derive(Debug)]
 struct Triangulated {
@@ -202,6 +206,13 @@ impl Relocalizer {
         &self.config
     }
 
+    /// Query keypoints kept: the configured `query_keypoints`, else the map's budget.
+    pub fn query_keypoints(&self) -> Option<usize> {
+        self.config
+            .query_keypoints
+            .or_else(|| self.map.keypoint_budget())
+    }
+
     /// Refuses an extractor whose model is not the map's (name and sha256).
     ///
     /// # Errors
@@ -237,7 +248,12 @@ impl Relocalizer {
     ) -> Result<QueryOutcome> {
         self.check_extractor(extractor)?;
         let start = Instant::now();
-        let features = extractor.extract(image)?;
+        let mut features = extractor.extract(image)?;
+        if let Some(n) = self.query_keypoints() {
+            // Keypoints come best first: this is the extractor's own top-n.
+            features.keypoints.truncate(n);
+            features.descriptors.truncate(n * features.dim);
+        }
         let features_ms = ms(start);
         let camera = camera.scaled_to(image.width() as u32, image.height() as u32);
         let mut out = self.localize_features(&features, &camera, prior)?;
@@ -299,7 +315,7 @@ impl Relocalizer {
             .iter()
             .map(|k| [f64::from(k.x), f64::from(k.y)])
             .collect();
-        let mut cache: HashMap<usize, Vec<(usize, u32)>> = HashMap::new();
+        let mut cache: HashMap<usize, ImageMatches> = HashMap::new();
         let mut best: Option<(QueryPose, bool)> = None;
         let mut best_rejected: Option<QueryPose> = None;
         for cluster in &clusters {
@@ -310,25 +326,31 @@ impl Relocalizer {
                 .copied()
                 .filter(|i| !cache.contains_key(i))
                 .collect();
-            let matched: Vec<(usize, Vec<(usize, u32)>)> = todo
+            let matched: Vec<(usize, ImageMatches)> = todo
                 .par_iter()
                 .map(|&i| self.match_image(features, i).map(|m| (i, m)))
                 .collect::<Result<_>>()?;
             cache.extend(matched);
-            // 2-D/3-D correspondences, each (query keypoint, 3-D point) once; every cluster
-            // image that gave it is remembered for the support count.
+            // 2-D/3-D correspondences, each (query keypoint, 3-D point) once with its best
+            // descriptor similarity; every cluster image that gave it is remembered for the
+            // support count.
             let mut seen: HashMap<(usize, u32), usize> = HashMap::new();
             let mut world = Vec::new();
             let mut image = Vec::new();
+            let mut similarity: Vec<f32> = Vec::new();
             let mut source: Vec<Vec<usize>> = Vec::new();
             for &i in &cluster.images {
-                for &(a, p) in cache.get(&i).map_or(&[][..], |v| v.as_slice()) {
+                for &(a, p, sim) in cache.get(&i).map_or(&[][..], |v| v.as_slice()) {
                     match seen.get(&(a, p)) {
-                        Some(&k) => source[k].push(i),
+                        Some(&k) => {
+                            source[k].push(i);
+                            similarity[k] = similarity[k].max(sim);
+                        }
                         None => {
                             seen.insert((a, p), world.len());
                             world.push(map.points[p as usize]);
                             image.push(query_kp[a]);
+                            similarity.push(sim);
                             source.push(vec![i]);
                         }
                     }
@@ -336,7 +358,7 @@ impl Relocalizer {
             }
             out.times.matching_ms += ms(t);
             let t = Instant::now();
-            let pnp = solve_pnp(&world, &image, camera, &self.config.pnp)?;
+            let pnp = solve_pnp(&world, &image, Some(&similarity), camera, &self.config.pnp)?;
             out.times.pnp_ms += ms(t);
             let mut trial = ClusterTrial {
                 seed_image: map.images[cluster.seed].image_id,
@@ -385,8 +407,9 @@ impl Relocalizer {
         Ok(out)
     }
 
-    /// Matches of the query against database image `i`: `(query keypoint, 3-D point index)`.
-    fn match_image(&self, features: &Features, i: usize) -> Result<Vec<(usize, u32)>> {
+    /// Matches of the query against database image `i`: `(query keypoint, 3-D point index,
+    /// descriptor similarity)`.
+    fn match_image(&self, features: &Features, i: usize) -> Result<ImageMatches> {
         let tri = &self.triangulated[i];
         if tri.points.is_empty() || features.keypoints.is_empty() {
             return Ok(Vec::new());
@@ -399,7 +422,10 @@ impl Relocalizer {
             )));
         }
         let m = match_descriptors(&features.descriptors, &tri.descriptors, dim, &self.matching)?;
-        Ok(m.iter().map(|m| (m.a, tri.points[m.b])).collect())
+        // Unit descriptors: |a - b|^2 = 2 - 2 a.b.
+        Ok(m.iter()
+            .map(|m| (m.a, tri.points[m.b], 1.0 - 0.5 * m.distance * m.distance))
+            .collect())
     }
 
     /// The pose with its support: among the cluster images that gave at least

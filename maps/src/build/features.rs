@@ -19,6 +19,7 @@ pub struct OrtFeatures {
     pool: Vec<Mutex<Extractor>>,
     info: ModelInfo,
     matching: MatchConfig,
+    max_keypoints: Option<usize>,
 }
 
 impl OrtFeatures {
@@ -41,6 +42,7 @@ impl OrtFeatures {
             pool,
             info,
             matching,
+            max_keypoints: config.decoder.max_keypoints,
         })
     }
 
@@ -70,6 +72,10 @@ impl FeatureBackend for OrtFeatures {
             descriptors: f.descriptors,
             dim: f.dim,
         })
+    }
+
+    fn max_keypoints(&self) -> Option<usize> {
+        self.max_keypoints
     }
 
     fn match_pair(&self, a: &ImageFeatures, b: &ImageFeatures) -> Result<Vec<[u32; 2]>> {

@@ -52,6 +52,9 @@ pub trait FeatureBackend: Sync {
     /// # Errors
     /// An unreadable image, a failing network.
     fn extract(&self, image: &Path) -> Result<ImageFeatures>;
+    /// Keypoints kept per image (recorded in the map, so queries use the same budget);
+    /// `None` when unbounded.
+    fn max_keypoints(&self) -> Option<usize>;
     /// Putative matches `(index in a, index in b)` between two images' features.
     ///
     /// # Errors

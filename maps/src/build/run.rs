@@ -308,6 +308,7 @@ fn write_shard(
         world_from_colmap: Similarity::identity(),
         scale_known: false,
         gravity_error_deg: None,
+        max_keypoints: features.max_keypoints(),
         build: serde_json::json!({ "colmap": config.colmap_dir, "shard": spec.to_string() }),
     })?;
     for c in model.cameras.values() {
@@ -506,6 +507,11 @@ fn finish_map(
         world_from_colmap: *wfc,
         scale_known: frame.scale_known,
         gravity_error_deg: frame.gravity_error_deg,
+        // Merged shards were extracted by other runs: their budget is not known here.
+        max_keypoints: match config.work {
+            Work::OneShot => features.max_keypoints(),
+            _ => None,
+        },
         build: serde_json::json!({
             "colmap": config.colmap_dir,
             "images": config.images_dir,

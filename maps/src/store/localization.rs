@@ -152,6 +152,7 @@ impl Map {
             vocabulary,
             global,
             covisibility,
+            max_keypoints: meta.max_keypoints,
         };
         map.validate().map_err(|e| bad(e.to_string()))?;
         Ok(map)
@@ -186,6 +187,7 @@ mod tests {
             world_from_colmap: Similarity::identity(),
             scale_known: false,
             gravity_error_deg: None,
+            max_keypoints: None,
             build: serde_json::json!({}),
         })
         .unwrap();

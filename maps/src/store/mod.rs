@@ -89,6 +89,8 @@ pub struct MapMeta {
     pub scale_known: bool,
     /// Angle between the map's z axis and true up, degrees, when a reference frame was given.
     pub gravity_error_deg: Option<f64>,
+    /// Keypoints kept per image when the features were extracted (`--max-keypoints`), if known.
+    pub max_keypoints: Option<usize>,
     /// Free-form build record (inputs, settings, timings), JSON.
     pub build: serde_json::Value,
 }

@@ -125,6 +125,15 @@ impl Map {
             ),
             None => None,
         };
+        let max_keypoints = match get("max_keypoints")? {
+            Some(s) => Some(
+                s.parse::<usize>()
+                    .ok()
+                    .filter(|&n| n > 0)
+                    .ok_or_else(|| Error::invalid(path, "map header: bad `max_keypoints`"))?,
+            ),
+            None => None,
+        };
         let build = serde_json::from_str(&need("build")?)
             .map_err(|e| Error::invalid(path, format!("map header: `build`: {e}")))?;
         let meta = MapMeta {
@@ -135,6 +144,7 @@ impl Map {
             world_from_colmap: Similarity::from_json(&wfc),
             scale_known: need("scale_known")? == "1",
             gravity_error_deg,
+            max_keypoints,
             build,
         };
         Ok(Map {

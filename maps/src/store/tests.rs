@@ -24,6 +24,7 @@ fn meta() -> MapMeta {
         ),
         scale_known: true,
         gravity_error_deg: Some(0.25),
+        max_keypoints: Some(2048),
         build: serde_json::json!({"images": 2}),
     }
 }
@@ -111,6 +112,7 @@ fn map_round_trips_with_indexed_lookups() {
     assert_eq!(m.global_model, meta().global_model);
     assert!((m.world_from_colmap.scale - 2.5).abs() < 1e-12);
     assert_eq!(m.gravity_error_deg, Some(0.25));
+    assert_eq!(m.max_keypoints, Some(2048));
     assert_eq!(map.cameras().expect("cams")[0].params[1], 501.0);
     let ims = map.images().expect("images");
     assert_eq!(ims.len(), 2);

@@ -106,6 +106,9 @@ impl MapWriter {
         if let Some(g) = meta.gravity_error_deg {
             self.put_meta("gravity_error_deg", &g.to_string())?;
         }
+        if let Some(n) = meta.max_keypoints {
+            self.put_meta("max_keypoints", &n.to_string())?;
+        }
         self.put_meta("build", &meta.build.to_string())
     }
 

@@ -76,6 +76,16 @@ pub struct Args {
     /// Worker threads (each runs its own feature network).
     #[arg(long, default_value_t = 1)]
     threads: usize,
+    /// Query keypoints kept, best first (default: the map's `--max-keypoints` budget).
+    #[arg(long)]
+    query_keypoints: Option<usize>,
+    /// PnP RANSAC samples from this many correspondences of the most similar descriptors
+    /// (0: from all).
+    #[arg(long, default_value_t = reloc_pdr_core::relocalization::config::RANSAC_POINTS)]
+    ransac_points: usize,
+    /// PnP RANSAC iterations (at most; it stops earlier once confident).
+    #[arg(long, default_value_t = 1000)]
+    ransac_iterations: i32,
     /// The local-feature ONNX model (default: .deps/models/<map's feature>.onnx).
     #[arg(long)]
     feature_model: Option<PathBuf>,
@@ -105,8 +115,11 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     let mut config = RelocConfig {
         top_k: args.top_k,
         max_cluster: args.max_cluster,
+        query_keypoints: args.query_keypoints,
         ..RelocConfig::default()
     };
+    config.pnp.ransac_points = (args.ransac_points > 0).then_some(args.ransac_points);
+    config.pnp.iterations = args.ransac_iterations;
     if args.no_aliasing_check {
         config.aliasing = None;
     } else if let Some(a) = config.aliasing.as_mut() {
@@ -170,6 +183,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     let mut extractor = ExtractorConfig::new(kind);
     extractor.model = args.feature_model.clone();
     extractor.intra_threads = (2 / args.threads).max(1);
+    extractor.decoder.max_keypoints = reloc.query_keypoints();
     let bar = ProgressBar::new(queries.len() as u64);
     if let Ok(style) =
         ProgressStyle::with_template("localize [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}")

@@ -214,6 +214,7 @@ pub fn run_map(
     let mut extractor = ExtractorConfig::new(kind);
     extractor.model = live_args.feature_model.clone();
     extractor.intra_threads = (2 / live_args.threads).max(1);
+    extractor.decoder.max_keypoints = reloc.query_keypoints();
     let workers = MapLocalizer::workers(&reloc, &extractor, &camera, live_args.threads)
         .context("cannot start the relocalization workers")?;
     let load_s = load.elapsed().as_secs_f64();
