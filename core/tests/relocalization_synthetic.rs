@@ -264,6 +264,28 @@ fn synthetic_corridor_recall_prior_and_aliasing_check() {
     );
     assert!(recall >= 0.9, "recall {recall}");
 
+    // Matching each cluster once against its 3-D points finds the same places.
+    let by_points = Relocalizer::new(
+        map.clone(),
+        RelocConfig {
+            match_cluster_points: true,
+            ..RelocConfig::default()
+        },
+    )
+    .unwrap();
+    let good_points = queries
+        .iter()
+        .filter(|(_, _, truth, f)| {
+            let out = by_points.localize_features(f, &camera(), None).unwrap();
+            out.pose.is_some_and(|p| {
+                let (dp, dr) = errors(&p.cam_from_world, truth);
+                dp <= 0.25 && dr <= 2.0
+            })
+        })
+        .count();
+    println!("synthetic corridor, matching against cluster points: {good_points} of {n} within (0.25 m, 2 deg)");
+    assert!(good_points as f64 >= 0.9 * n as f64, "{good_points} of {n}");
+
     // A prior at the truth keeps the answer; a prior 1 m wide somewhere without cameras gives
     // no candidates and no pose.
     let (x, y, truth, f) = &queries[0];

@@ -76,6 +76,11 @@ pub struct RelocConfig {
     pub early_stop_inliers: u32,
     /// The aliasing check; `None` turns it off.
     pub aliasing: Option<AliasingCheck>,
+    /// Match the query once per cluster against one descriptor per 3-D point of the cluster,
+    /// instead of against each cluster image (the paper's way, the default): about a track
+    /// length fewer descriptors to compare, and each query keypoint gives at most one
+    /// correspondence per cluster.
+    pub match_cluster_points: bool,
     /// Query keypoints kept (the best-scored); `None` uses the map's budget
     /// ([`super::LocalizationMap::keypoint_budget`]): more query keypoints than the database
     /// images have only add matching cost.
@@ -93,6 +98,7 @@ impl Default for RelocConfig {
             early_stop_inliers: 150,
             aliasing: Some(AliasingCheck::default()),
             query_keypoints: None,
+            match_cluster_points: false,
         }
     }
 }

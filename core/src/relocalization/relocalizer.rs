@@ -130,6 +130,16 @@ pub struct QueryOutcome {
 /// descriptor similarity)`.
 type ImageMatches = Vec<(usize, u32, f32)>;
 
+/// 2-D/3-D correspondences of one cluster: map point `world[k]` seen at query pixel
+/// `image[k]`, the descriptor similarity of the match, and the cluster images it came from.
+#[derive(Debug, Default)]
+struct Correspondences {
+    world: Vec<Point3<f64>>,
+    image: Vec<[f64; 2]>,
+    similarity: Vec<f32>,
+    source: Vec<Vec<usize>>,
+}
+
 /// Per database image: the descriptors of its triangulated keypoints and their 3-D points.
 #[derive(Debug)]
 struct Triangulated {
@@ -320,42 +330,16 @@ impl Relocalizer {
         let mut best_rejected: Option<QueryPose> = None;
         for cluster in &clusters {
             let t = Instant::now();
-            let todo: Vec<usize> = cluster
-                .images
-                .iter()
-                .copied()
-                .filter(|i| !cache.contains_key(i))
-                .collect();
-            let matched: Vec<(usize, ImageMatches)> = todo
-                .par_iter()
-                .map(|&i| self.match_image(features, i).map(|m| (i, m)))
-                .collect::<Result<_>>()?;
-            cache.extend(matched);
-            // 2-D/3-D correspondences, each (query keypoint, 3-D point) once with its best
-            // descriptor similarity; every cluster image that gave it is remembered for the
-            // support count.
-            let mut seen: HashMap<(usize, u32), usize> = HashMap::new();
-            let mut world = Vec::new();
-            let mut image = Vec::new();
-            let mut similarity: Vec<f32> = Vec::new();
-            let mut source: Vec<Vec<usize>> = Vec::new();
-            for &i in &cluster.images {
-                for &(a, p, sim) in cache.get(&i).map_or(&[][..], |v| v.as_slice()) {
-                    match seen.get(&(a, p)) {
-                        Some(&k) => {
-                            source[k].push(i);
-                            similarity[k] = similarity[k].max(sim);
-                        }
-                        None => {
-                            seen.insert((a, p), world.len());
-                            world.push(map.points[p as usize]);
-                            image.push(query_kp[a]);
-                            similarity.push(sim);
-                            source.push(vec![i]);
-                        }
-                    }
-                }
-            }
+            let Correspondences {
+                world,
+                image,
+                similarity,
+                source,
+            } = if self.config.match_cluster_points {
+                self.point_correspondences(features, cluster, &query_kp)?
+            } else {
+                self.image_correspondences(features, cluster, &query_kp, &mut cache)?
+            };
             out.times.matching_ms += ms(t);
             let t = Instant::now();
             let pnp = solve_pnp(&world, &image, Some(&similarity), camera, &self.config.pnp)?;
@@ -405,6 +389,96 @@ impl Relocalizer {
             best_rejected.filter(|r| out.pose.as_ref().is_none_or(|p| r.inliers > p.inliers));
         out.times.total_ms = ms(start);
         Ok(out)
+    }
+
+    /// The paper's matching: the query against each cluster image (an image matched for an
+    /// earlier cluster comes from `cache`); each (query keypoint, 3-D point) once, with its
+    /// best descriptor similarity; every cluster image that gave it counts as its source.
+    fn image_correspondences(
+        &self,
+        features: &Features,
+        cluster: &Cluster,
+        query_kp: &[[f64; 2]],
+        cache: &mut HashMap<usize, ImageMatches>,
+    ) -> Result<Correspondences> {
+        let todo: Vec<usize> = cluster
+            .images
+            .iter()
+            .copied()
+            .filter(|i| !cache.contains_key(i))
+            .collect();
+        let matched: Vec<(usize, ImageMatches)> = todo
+            .par_iter()
+            .map(|&i| self.match_image(features, i).map(|m| (i, m)))
+            .collect::<Result<_>>()?;
+        cache.extend(matched);
+        let mut seen: HashMap<(usize, u32), usize> = HashMap::new();
+        let mut c = Correspondences::default();
+        for &i in &cluster.images {
+            for &(a, p, sim) in cache.get(&i).map_or(&[][..], |v| v.as_slice()) {
+                match seen.get(&(a, p)) {
+                    Some(&k) => {
+                        c.source[k].push(i);
+                        c.similarity[k] = c.similarity[k].max(sim);
+                    }
+                    None => {
+                        seen.insert((a, p), c.world.len());
+                        c.world.push(self.map.points[p as usize]);
+                        c.image.push(query_kp[a]);
+                        c.similarity.push(sim);
+                        c.source.push(vec![i]);
+                    }
+                }
+            }
+        }
+        Ok(c)
+    }
+
+    /// Matching against the cluster's 3-D points: the query once against one descriptor per
+    /// 3-D point seen by the cluster's images (that of its first observation in cluster order,
+    /// the seed first); every cluster image that sees the point counts as its source.
+    fn point_correspondences(
+        &self,
+        features: &Features,
+        cluster: &Cluster,
+        query_kp: &[[f64; 2]],
+    ) -> Result<Correspondences> {
+        let dim = self.map.vocabulary.dim;
+        if features.dim != dim {
+            return Err(Error::Config(format!(
+                "query descriptors are {}-D, the map's {dim}-D",
+                features.dim
+            )));
+        }
+        let mut slot: HashMap<u32, usize> = HashMap::new();
+        let mut descriptors: Vec<f32> = Vec::new();
+        let mut points: Vec<u32> = Vec::new();
+        let mut seen_by: Vec<Vec<usize>> = Vec::new();
+        for &i in &cluster.images {
+            let tri = &self.triangulated[i];
+            for (k, &p) in tri.points.iter().enumerate() {
+                match slot.get(&p) {
+                    Some(&j) => seen_by[j].push(i),
+                    None => {
+                        slot.insert(p, points.len());
+                        points.push(p);
+                        descriptors.extend_from_slice(&tri.descriptors[k * dim..(k + 1) * dim]);
+                        seen_by.push(vec![i]);
+                    }
+                }
+            }
+        }
+        let mut c = Correspondences::default();
+        if points.is_empty() || features.keypoints.is_empty() {
+            return Ok(c);
+        }
+        for m in match_descriptors(&features.descriptors, &descriptors, dim, &self.matching)? {
+            c.world.push(self.map.points[points[m.b] as usize]);
+            c.image.push(query_kp[m.a]);
+            c.similarity.push(1.0 - 0.5 * m.distance * m.distance);
+            c.source.push(seen_by[m.b].clone());
+        }
+        Ok(c)
     }
 
     /// Matches of the query against database image `i`: `(query keypoint, 3-D point index,

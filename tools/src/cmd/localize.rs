@@ -83,6 +83,10 @@ pub struct Args {
     /// (0: from all).
     #[arg(long, default_value_t = reloc_pdr_core::relocalization::config::RANSAC_POINTS)]
     ransac_points: usize,
+    /// Match each cluster once against its 3-D points' descriptors (one per point) instead of
+    /// against each cluster image.
+    #[arg(long)]
+    match_cluster_points: bool,
     /// PnP RANSAC iterations (at most; it stops earlier once confident).
     #[arg(long, default_value_t = 1000)]
     ransac_iterations: i32,
@@ -116,6 +120,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         top_k: args.top_k,
         max_cluster: args.max_cluster,
         query_keypoints: args.query_keypoints,
+        match_cluster_points: args.match_cluster_points,
         ..RelocConfig::default()
     };
     config.pnp.ransac_points = (args.ransac_points > 0).then_some(args.ransac_points);

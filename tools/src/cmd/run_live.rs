@@ -69,6 +69,10 @@ pub struct LiveArgs {
     /// With --map: turn off the relocalizer's perceptual-aliasing check.
     #[arg(long)]
     pub no_aliasing_check: bool,
+    /// With --map: match each cluster once against its 3-D points' descriptors instead of
+    /// against each cluster image.
+    #[arg(long)]
+    pub match_cluster_points: bool,
 }
 
 impl LiveArgs {
@@ -89,6 +93,7 @@ impl LiveArgs {
             ("--camera", self.camera.is_some()),
             ("--feature-model", self.feature_model.is_some()),
             ("--no-aliasing-check", self.no_aliasing_check),
+            ("--match-cluster-points", self.match_cluster_points),
         ] {
             if given {
                 bail!("{flag} needs --map");
@@ -205,6 +210,7 @@ pub fn run_map(
     let kind = lmap.feature_kind;
     let mut reloc_config = RelocConfig {
         top_k: live_args.top_k,
+        match_cluster_points: live_args.match_cluster_points,
         ..RelocConfig::default()
     };
     if live_args.no_aliasing_check {
