@@ -13,7 +13,8 @@ use nalgebra::SVector;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use reloc_pdr_core::fusion::factors::{
-    HeadingStep, HeadingUnary, PositionFix, ScalePrior, Translation, YawFix,
+    heading_state, HeadingStep, HeadingUnary, PositionFix, RatePrior, ScalePrior, Translation,
+    YawFix,
 };
 use reloc_pdr_core::fusion::methods::HeadingSmoother;
 use reloc_pdr_core::fusion::replay::Point2Smoother;
@@ -136,8 +137,7 @@ impl Model for Point2Smoother {
 impl Model for HeadingSmoother {
     fn start() -> Self {
         let mut s = HeadingSmoother::new(FusionConfig::default().smoother).unwrap();
-        s.push_first(SVector::<f64, 4>::new(0.0, 0.0, 0.0, 1.0))
-            .unwrap();
+        s.push_first(heading_state(0.0, 0.0)).unwrap();
         s.add_unary(
             0,
             HeadingUnary::Scale(ScalePrior {
@@ -146,6 +146,8 @@ impl Model for HeadingSmoother {
             }),
         )
         .unwrap();
+        s.add_unary(0, HeadingUnary::Rate(RatePrior { sigma: 0.01 }))
+            .unwrap();
         s.add_unary(
             0,
             HeadingUnary::Position(fix_factor([0.0, 0.0], Kernel::NONE)),
@@ -173,6 +175,8 @@ impl Model for HeadingSmoother {
                 sigma_cross: 0.1,
                 sigma_offset: 0.005,
                 sigma_scale: 0.002,
+                dt: 0.55,
+                sigma_rate: 5e-5,
             })
             .unwrap();
         if let Some((z, yaw)) = x.fix {

@@ -8,7 +8,10 @@ use std::path::Path;
 
 use nalgebra::SVector;
 use reloc_pdr_core::fusion::batch::{self, BatchConfig};
-use reloc_pdr_core::fusion::factors::{HeadingStep, HeadingUnary, PositionFix, ScalePrior, YawFix};
+use reloc_pdr_core::fusion::factors::{
+    heading_state, HeadingState, HeadingStep, HeadingUnary, PositionFix, RatePrior, ScalePrior,
+    YawFix,
+};
 use reloc_pdr_core::fusion::frame::{fit_frame, NodeFix};
 use reloc_pdr_core::fusion::methods::HeadingSmoother;
 use reloc_pdr_core::fusion::replay::replay_into;
@@ -139,8 +142,7 @@ fn heading_smoother(outliers: f64, seed: u64) -> (HeadingSmoother, SyntheticStre
     let yaw0 = first.camera_yaw.unwrap();
     let theta = yaw0 - stream.steps[0].heading;
     let mut s = HeadingSmoother::new(cfg.smoother).unwrap();
-    s.push_first(SVector::<f64, 4>::new(first.x, first.y, 0.0, 1.0))
-        .unwrap();
+    s.push_first(heading_state(first.x, first.y)).unwrap();
     let sigma = cfg.fix_sigma(first.inliers);
     s.add_unary(
         0,
@@ -169,6 +171,13 @@ fn heading_smoother(outliers: f64, seed: u64) -> (HeadingSmoother, SyntheticStre
         }),
     )
     .unwrap();
+    s.add_unary(
+        0,
+        HeadingUnary::Rate(RatePrior {
+            sigma: cfg.rate_prior_sigma_rad_s,
+        }),
+    )
+    .unwrap();
     s.update().unwrap();
     let fix_every = SyntheticConfig::default().fix_every;
     for (j, step) in stream.steps.iter().enumerate().skip(1) {
@@ -180,6 +189,8 @@ fn heading_smoother(outliers: f64, seed: u64) -> (HeadingSmoother, SyntheticStre
             sigma_cross: cfg.heading_sigma_cross_m,
             sigma_offset: cfg.offset_sigma_rad,
             sigma_scale: cfg.scale_sigma_per_step,
+            dt: step.t - stream.steps[j - 1].t,
+            sigma_rate: cfg.rate_sigma_per_step,
         })
         .unwrap();
         if j % fix_every == 0 {
@@ -215,9 +226,9 @@ fn heading_model_incremental_equals_batch_within_a_millimetre() {
     for (outliers, seed) in [(0.0, 31), (0.3, 32)] {
         let (mut s, stream) = heading_smoother(outliers, seed);
         let incremental = s.estimates();
-        let guess: Vec<SVector<f64, 4>> = dead_reckoning(&stream)
+        let guess: Vec<HeadingState> = dead_reckoning(&stream)
             .iter()
-            .map(|p| SVector::<f64, 4>::new(p[0], p[1], 0.0, 1.0))
+            .map(|p| heading_state(p[0], p[1]))
             .collect();
         let unaries: Vec<(usize, HeadingUnary)> =
             s.unary_factors().map(|(k, f, _)| (k, *f)).collect();

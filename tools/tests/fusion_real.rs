@@ -105,10 +105,11 @@ fn fuse(w: &Walk, fixes: &[Fix], methods: &[Method]) -> Vec<MethodOutput> {
     .methods
 }
 
-/// Asserted bound of the heading model's RMSE in figure 1 (the goal is 0.5 m).
-const FIG1_BOUND_M: f64 = 0.9;
-/// Asserted bound of the smoothed RMSE after resumption in figure 3 (goal 0.5 m).
-const FIG3_BOUND_M: f64 = 1.5;
+/// Asserted bound of the heading model's RMSE in figure 1 (the goal is 0.5 m, met on
+/// `straight` and `weinberg_1f`; `square_2x` reaches 0.61 m).
+const FIG1_BOUND_M: f64 = 0.7;
+/// Asserted bound of the smoothed and live RMSE after resumption in figure 3 (the goal).
+const FIG3_BOUND_M: f64 = 0.5;
 
 const METHODS: [Method; 4] = [Method::Pdr, Method::Dw, Method::Paper, Method::Heading];
 
@@ -254,7 +255,7 @@ fn figure3_outage_of_half_the_walk_then_reacquisition_and_no_jump_to_a_twin_plac
         let h = &out[3];
         let live = rmse(&errors(&h.realtime, &w, from));
         let smoothed = rmse(&errors(&h.smoothed, &w, from));
-        if smoothed > FIG3_BOUND_M || live > FIG3_BOUND_M + 0.5 {
+        if smoothed > FIG3_BOUND_M || live > FIG3_BOUND_M {
             failures.push(format!(
                 "{}: after resumption smoothed {smoothed:.3} m, live {live:.3} m",
                 w.name
@@ -273,6 +274,16 @@ fn figure3_outage_of_half_the_walk_then_reacquisition_and_no_jump_to_a_twin_plac
         };
         if jump(&tw[3]) > jump(h) + 1.0 {
             failures.push(format!("{}: jumped to the twin place", w.name));
+        }
+        // Nor at its last fix: the live error after resumption is that of the run without the
+        // twin place (a consensus of the twin fixes would carry the live estimate 10 m off
+        // until the correct fixes win it back).
+        let live_twin = rmse(&errors(&tw[3].realtime, &w, from));
+        if live_twin > live + 0.5 {
+            failures.push(format!(
+                "{}: after the twin place live {live_twin:.3} m against {live:.3} m",
+                w.name
+            ));
         }
     }
     assert!(any);

@@ -82,6 +82,11 @@ pub struct FusionConfig {
     pub scale_prior_sigma: f64,
     /// Heading model: random-walk sigma of the step-length scale per step.
     pub scale_sigma_per_step: f64,
+    /// Heading model: prior sigma of the offset rate (the gyro's residual z bias that PDR
+    /// integrates into its heading) at the frame start, rad/s.
+    pub rate_prior_sigma_rad_s: f64,
+    /// Heading model: random-walk sigma of the offset rate per step (bias instability), rad/s.
+    pub rate_sigma_per_step: f64,
     /// Frame start: the map frame is settled once this many fixes agree on it (before that it
     /// is re-fitted, and the graph rebuilt, at every new fix).
     pub frame_fixes: usize,
@@ -144,6 +149,8 @@ impl Default for FusionConfig {
             dw_half_weight_inliers: 100.0,
             scale_prior_sigma: 0.1,
             scale_sigma_per_step: 0.002,
+            rate_prior_sigma_rad_s: 0.01,
+            rate_sigma_per_step: 5e-5,
             frame_fixes: 3,
             frame_max_fixes: 6,
             frame_yaw_tolerance_rad: 0.35,
@@ -153,7 +160,7 @@ impl Default for FusionConfig {
             offset_prior_sigma_rad: 0.3,
             gate_sigmas: 3.5,
             consensus_fixes: 3,
-            consensus_gate_sigmas: 7.0,
+            consensus_gate_sigmas: 5.0,
             consensus_drift_fraction: 0.15,
             smoother: SmootherConfig::default(),
         }
@@ -179,6 +186,8 @@ impl FusionConfig {
             ("dw_half_weight_inliers", self.dw_half_weight_inliers),
             ("scale_prior_sigma", self.scale_prior_sigma),
             ("scale_sigma_per_step", self.scale_sigma_per_step),
+            ("rate_prior_sigma_rad_s", self.rate_prior_sigma_rad_s),
+            ("rate_sigma_per_step", self.rate_sigma_per_step),
             ("frame_yaw_tolerance_rad", self.frame_yaw_tolerance_rad),
             ("frame_min_pair_m", self.frame_min_pair_m),
             ("frame_drift_fraction", self.frame_drift_fraction),

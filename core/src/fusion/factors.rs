@@ -9,24 +9,39 @@
 //! - [`PositionFix`]: eq. 9, `e = (p - z) / s` (also the prior of the first fix).
 //! - [`Translation`]: eq. 8, `e = (p_b - p_a - d) / s`, `d` the PDR increment in the map frame.
 //!
-//! Factors of the heading model (state `x = [x, y, b, k]`, `b` the heading offset in radians that
-//! is added to the PDR heading after the PDR-to-map rotation, `k` the step-length scale that
-//! multiplies the PDR step length):
+//! Factors of the heading model (state `x = [x, y, b, k, w]`, [`HEADING_DIM`]: `b` the heading
+//! offset in radians that is added to the PDR heading after the PDR-to-map rotation, `k` the
+//! step-length scale that multiplies the PDR step length, `w` the rate of the offset in rad/s,
+//! i.e. the gyro's residual z bias that PDR integrates into its heading):
 //! - [`PositionFix`] on the first two components.
 //! - [`YawFix`]: `e = wrap(h + b - yaw) / s_yaw`, `h` the step's PDR heading in the map frame.
 //! - [`ScalePrior`]: `e = (k - k0) / s_k` (the scale's prior at the frame start).
+//! - [`RatePrior`]: `e = w / s_w0` (the bias prior at the frame start).
 //! - [`HeadingStep`]: `e = [W R(-h) (p_b - p_a - k_b S [cos(h + b_b), sin(h + b_b)]);
-//!   (b_b - b_a)/s_b; (k_b - k_a)/s_k]` with along-track/cross-track sigmas
-//!   `W = diag(1/s_along, 1/s_cross)` in the nominal step direction `h`, a random walk of the
-//!   offset (`s_b` per step, the gyro bias drift) and a slow random walk of the scale (`s_k` per
-//!   step: stride changes with speed).
+//!   (b_b - b_a - w_a dt)/s_b; (k_b - k_a)/s_k; (w_b - w_a)/s_w]` with along-track/cross-track
+//!   sigmas `W = diag(1/s_along, 1/s_cross)` in the nominal step direction `h`, the offset
+//!   integrating the bias over the step's `dt` plus a random walk (`s_b` per step: the phone's
+//!   yaw in the hand), a slow random walk of the scale (`s_k` per step: stride changes with
+//!   speed) and of the bias (`s_w` per step: bias instability).
 
 use nalgebra::{SMatrix, SVector};
 
 use super::robust::Kernel;
 
 /// Rows of every linearised residual (the largest factor: a heading step).
-pub const MAX_RESIDUAL: usize = 4;
+pub const MAX_RESIDUAL: usize = 5;
+
+/// State dimension of the heading model: position x, y, heading offset, step-length scale,
+/// offset rate.
+pub const HEADING_DIM: usize = 5;
+
+/// A state of the heading model.
+pub type HeadingState = SVector<f64, HEADING_DIM>;
+
+/// The heading-model state at map position (x, y) with no offset, unit scale and no rate.
+pub fn heading_state(x: f64, y: f64) -> HeadingState {
+    HeadingState::from([x, y, 0.0, 1.0, 0.0])
+}
 
 /// A whitened residual, padded with zeros.
 pub type Residual = SVector<f64, MAX_RESIDUAL>;
@@ -181,12 +196,36 @@ pub struct ScalePrior {
     pub sigma: f64,
 }
 
-impl UnaryFactor<4> for ScalePrior {
-    fn linearize(&self, x: &SVector<f64, 4>) -> UnaryLinear<4> {
+impl UnaryFactor<HEADING_DIM> for ScalePrior {
+    fn linearize(&self, x: &HeadingState) -> UnaryLinear<HEADING_DIM> {
         let mut e = Residual::zeros();
-        let mut j = SMatrix::<f64, MAX_RESIDUAL, 4>::zeros();
+        let mut j = SMatrix::<f64, MAX_RESIDUAL, HEADING_DIM>::zeros();
         e[0] = (x[3] - self.scale) / self.sigma;
         j[(0, 3)] = 1.0 / self.sigma;
+        UnaryLinear { e, j }
+    }
+    fn kernel(&self) -> Kernel {
+        Kernel::NONE
+    }
+    fn is_linear(&self) -> bool {
+        true
+    }
+}
+
+/// A zero-mean prior on the offset rate of the heading model (state component 4): the gyro's
+/// residual bias is unknown to within `sigma` at the frame start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RatePrior {
+    /// Standard deviation, rad/s.
+    pub sigma: f64,
+}
+
+impl UnaryFactor<HEADING_DIM> for RatePrior {
+    fn linearize(&self, x: &HeadingState) -> UnaryLinear<HEADING_DIM> {
+        let mut e = Residual::zeros();
+        let mut j = SMatrix::<f64, MAX_RESIDUAL, HEADING_DIM>::zeros();
+        e[0] = x[4] / self.sigma;
+        j[(0, 4)] = 1.0 / self.sigma;
         UnaryLinear { e, j }
     }
     fn kernel(&self) -> Kernel {
@@ -206,21 +245,24 @@ pub enum HeadingUnary {
     Yaw(YawFix),
     /// The step-length scale prior.
     Scale(ScalePrior),
+    /// The offset-rate (gyro bias) prior.
+    Rate(RatePrior),
 }
 
-impl UnaryFactor<4> for HeadingUnary {
-    fn linearize(&self, x: &SVector<f64, 4>) -> UnaryLinear<4> {
+impl UnaryFactor<HEADING_DIM> for HeadingUnary {
+    fn linearize(&self, x: &HeadingState) -> UnaryLinear<HEADING_DIM> {
         match self {
-            HeadingUnary::Position(p) => UnaryFactor::<4>::linearize(p, x),
-            HeadingUnary::Yaw(y) => UnaryFactor::<4>::linearize(y, x),
+            HeadingUnary::Position(p) => UnaryFactor::<HEADING_DIM>::linearize(p, x),
+            HeadingUnary::Yaw(y) => UnaryFactor::<HEADING_DIM>::linearize(y, x),
             HeadingUnary::Scale(k) => k.linearize(x),
+            HeadingUnary::Rate(w) => w.linearize(x),
         }
     }
     fn kernel(&self) -> Kernel {
         match self {
             HeadingUnary::Position(p) => p.kernel,
             HeadingUnary::Yaw(y) => y.kernel,
-            HeadingUnary::Scale(_) => Kernel::NONE,
+            HeadingUnary::Scale(_) | HeadingUnary::Rate(_) => Kernel::NONE,
         }
     }
     fn is_linear(&self) -> bool {
@@ -229,7 +271,8 @@ impl UnaryFactor<4> for HeadingUnary {
 }
 
 /// One PDR step of the heading model: length (times the scale) along the PDR heading corrected
-/// by the offset, and the random walks of the offset and of the scale.
+/// by the offset; the offset integrates its rate over the step, plus the random walks of the
+/// offset, the scale and the rate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HeadingStep {
     /// Step length, metres.
@@ -244,10 +287,15 @@ pub struct HeadingStep {
     pub sigma_offset: f64,
     /// Standard deviation of the scale change over this step.
     pub sigma_scale: f64,
+    /// Time from the previous step to this one, seconds (the offset integrates its rate over
+    /// it).
+    pub dt: f64,
+    /// Standard deviation of the rate change over this step, rad/s.
+    pub sigma_rate: f64,
 }
 
-impl BetweenFactor<4> for HeadingStep {
-    fn linearize(&self, a: &SVector<f64, 4>, b: &SVector<f64, 4>) -> BetweenLinear<4> {
+impl BetweenFactor<HEADING_DIM> for HeadingStep {
+    fn linearize(&self, a: &HeadingState, b: &HeadingState) -> BetweenLinear<HEADING_DIM> {
         let phi = self.heading + b[2];
         let (s, c) = phi.sin_cos();
         let (sh, ch) = self.heading.sin_cos();
@@ -262,19 +310,21 @@ impl BetweenFactor<4> for HeadingStep {
         let (ra, rc) = rot(rx, ry);
         let (da, dc) = rot(dx_db, dy_db);
         let (ka, kc) = rot(dx_dk, dy_dk);
-        let (ia, ic, io, is) = (
+        let (ia, ic, io, is, iw) = (
             1.0 / self.sigma_along,
             1.0 / self.sigma_cross,
             1.0 / self.sigma_offset,
             1.0 / self.sigma_scale,
+            1.0 / self.sigma_rate,
         );
         let mut e = Residual::zeros();
         e[0] = ra * ia;
         e[1] = rc * ic;
-        e[2] = (b[2] - a[2]) * io;
+        e[2] = (b[2] - a[2] - a[4] * self.dt) * io;
         e[3] = (b[3] - a[3]) * is;
-        let mut ja = SMatrix::<f64, MAX_RESIDUAL, 4>::zeros();
-        let mut jb = SMatrix::<f64, MAX_RESIDUAL, 4>::zeros();
+        e[4] = (b[4] - a[4]) * iw;
+        let mut ja = SMatrix::<f64, MAX_RESIDUAL, HEADING_DIM>::zeros();
+        let mut jb = SMatrix::<f64, MAX_RESIDUAL, HEADING_DIM>::zeros();
         // d(rotated r)/d p_b = R(-h); d/d p_a = -R(-h).
         jb[(0, 0)] = ch * ia;
         jb[(0, 1)] = sh * ia;
@@ -291,14 +341,24 @@ impl BetweenFactor<4> for HeadingStep {
                 ja[(r, col)] = -jb[(r, col)];
             }
         }
+        jb[(4, 4)] = iw;
         ja[(2, 2)] = -io;
+        ja[(2, 4)] = -self.dt * io;
         ja[(3, 3)] = -is;
+        ja[(4, 4)] = -iw;
         BetweenLinear { e, ja, jb }
     }
-    fn predict(&self, a: &SVector<f64, 4>) -> SVector<f64, 4> {
-        let phi = self.heading + a[2];
+    fn predict(&self, a: &HeadingState) -> HeadingState {
+        let offset = a[2] + a[4] * self.dt;
+        let phi = self.heading + offset;
         let len = self.length * a[3];
-        SVector::<f64, 4>::new(a[0] + len * phi.cos(), a[1] + len * phi.sin(), a[2], a[3])
+        HeadingState::from([
+            a[0] + len * phi.cos(),
+            a[1] + len * phi.sin(),
+            offset,
+            a[3],
+            a[4],
+        ])
     }
     fn is_linear(&self) -> bool {
         false
@@ -320,19 +380,21 @@ mod tests {
             sigma_cross: 0.1,
             sigma_offset: 0.01,
             sigma_scale: 0.002,
+            dt: 0.55,
+            sigma_rate: 1e-4,
         };
-        let a = SVector::<f64, 4>::new(1.0, 2.0, 0.03, 1.02);
-        let b = SVector::<f64, 4>::new(1.5, 2.4, 0.05, 1.03);
+        let a = HeadingState::from([1.0, 2.0, 0.03, 1.02, 0.004]);
+        let b = HeadingState::from([1.5, 2.4, 0.05, 1.03, 0.0041]);
         let lin = f.linearize(&a, &b);
         let h = 1e-7;
-        for k in 0..4 {
+        for k in 0..HEADING_DIM {
             let mut ap = a;
             ap[k] += h;
             let mut bp = b;
             bp[k] += h;
             let da = (f.linearize(&ap, &b).e - lin.e) / h;
             let db = (f.linearize(&a, &bp).e - lin.e) / h;
-            for r in 0..4 {
+            for r in 0..MAX_RESIDUAL {
                 assert!((da[r] - lin.ja[(r, k)]).abs() < 1e-4, "ja[{r},{k}]");
                 assert!((db[r] - lin.jb[(r, k)]).abs() < 1e-4, "jb[{r},{k}]");
             }

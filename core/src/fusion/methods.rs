@@ -37,8 +37,8 @@ use super::attach::AttachedStep;
 use super::config::FusionConfig;
 use super::factor_log::LogRow;
 use super::factors::{
-    wrap_angle, HeadingStep, HeadingUnary, PositionFix, ScalePrior, Translation, UnaryFactor,
-    YawFix,
+    heading_state, wrap_angle, HeadingStep, HeadingUnary, PositionFix, RatePrior, ScalePrior,
+    Translation, UnaryFactor, YawFix, HEADING_DIM,
 };
 use super::frame::{fit_frame, yaw_sigma_at, FrameFit, NodeFix};
 use super::observations::Fix;
@@ -48,7 +48,7 @@ use super::smoother::{ChainSmoother, NewFactorWeight};
 use crate::{Error, Result, Step};
 
 /// The smoother of the heading model.
-pub type HeadingSmoother = ChainSmoother<4, HeadingUnary, HeadingStep>;
+pub type HeadingSmoother = ChainSmoother<HEADING_DIM, HeadingUnary, HeadingStep>;
 
 /// Tolerance of the final convergence pass of the graph methods (metres / radians).
 const CONVERGE_TOLERANCE: f64 = 1e-9;
@@ -358,9 +358,9 @@ impl MethodRunner {
                 log_position_fix(&mut self.log, anchor, &prior);
             }
             Backend::Heading(s) => {
-                s.push_first(SVector::<f64, 4>::new(p[0][0], p[0][1], 0.0, 1.0))?;
+                s.push_first(heading_state(p[0][0], p[0][1]))?;
                 for (j, heading) in headings.iter().enumerate().skip(1) {
-                    s.push(heading_step(&config, self.steps[j].step_length, *heading))?;
+                    s.push(heading_step(&config, &self.steps, j, *heading))?;
                 }
                 s.add_unary(anchor, HeadingUnary::Position(prior))?;
                 s.add_unary(
@@ -377,6 +377,12 @@ impl MethodRunner {
                     HeadingUnary::Scale(ScalePrior {
                         scale: 1.0,
                         sigma: config.scale_prior_sigma,
+                    }),
+                )?;
+                s.add_unary(
+                    anchor,
+                    HeadingUnary::Rate(RatePrior {
+                        sigma: config.rate_prior_sigma_rad_s,
                     }),
                 )?;
             }
@@ -421,11 +427,7 @@ impl MethodRunner {
                 }
             }
             Backend::Heading(s) => {
-                s.push(heading_step(
-                    &self.config,
-                    self.steps[j].step_length,
-                    heading,
-                ))?;
+                s.push(heading_step(&self.config, &self.steps, j, heading))?;
             }
         }
         Ok(())
@@ -765,10 +767,16 @@ fn count_rejected(it: impl Iterator<Item = (Kernel, f64)>) -> usize {
         .count()
 }
 
-fn heading_step(config: &FusionConfig, length: f64, heading: f64) -> HeadingStep {
+/// The heading-model factor of step `j` (from step `j - 1`), whose map heading is `heading`.
+fn heading_step(config: &FusionConfig, steps: &[Step], j: usize, heading: f64) -> HeadingStep {
+    let dt = j
+        .checked_sub(1)
+        .map_or(0.0, |i| (steps[j].t - steps[i].t).max(0.0));
     HeadingStep {
-        length,
+        length: steps[j].step_length,
         heading,
+        dt,
+        sigma_rate: config.rate_sigma_per_step,
         sigma_along: config.heading_sigma_along_m,
         sigma_cross: config.heading_sigma_cross_m,
         sigma_offset: config.offset_sigma_rad,
