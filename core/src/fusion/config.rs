@@ -128,7 +128,12 @@ impl Default for FusionConfig {
     /// fixes of 0.5 m at 100 inliers; PDR steps of 0.25 m in the paper model (whose increments
     /// carry the heading drift) and 0.1 m in the heading model (which estimates it, with a
     /// 0.005 rad per step random walk of the offset). Tuned on the synthetic streams of
-    /// [`super::synthetic`] (2% PDR drift, fixes every 3 steps).
+    /// [`super::synthetic`] (2% PDR drift, fixes every 3 steps). The offset rate (residual gyro
+    /// bias, prior 0.01 rad/s = 0.57 deg/s, random walk 5e-5 rad/s per step) and the consensus
+    /// gate (5 sigmas) were set on the three shared humolire walks of user 1 (training
+    /// figures): the figures there change by at most 15 mm between a rate prior of 0.003 and
+    /// 0.03 rad/s or a rate walk of 1e-5 and 2e-4 rad/s; a consensus gate of 6 or more admits a
+    /// twin place 10 m off after the outage of figure 3, 3.5 to 5 does not.
     fn default() -> Self {
         FusionConfig {
             model: FusionModel::Heading,

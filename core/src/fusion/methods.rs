@@ -5,7 +5,8 @@
 //!   `position = w * fix + (1 - w) * PDR prediction`, `w(n) = n / (n + dw_half_weight_inliers)`;
 //!   no graph, no kernel.
 //! - `ours-paper`: the paper's graph (eq. 8-11) in the incremental smoother.
-//! - `ours-heading`: the heading-offset graph in the incremental smoother.
+//! - `ours-heading`: the heading-offset graph (offset, its rate, step-length scale) in the
+//!   incremental smoother.
 //!
 //! Map frame ([`super::frame`]): PDR runs in its own frame. From the first fix on, `map_from_pdr`
 //! (rotation `theta` and offset) is fitted robustly to all fixes so far (their yaws and the PDR
