@@ -22,7 +22,9 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
 
 fn main() {
     let config = FusionConfig::default();
-    println!("method | history (steps) | updates without fix: median / p99 us | with fix: median / p99 us");
+    println!(
+        "method | history (steps) | updates without fix (n): median / p99 us | with fix (n): median / p99 us"
+    );
     for method in [Method::Paper, Method::Heading] {
         for steps in [1_000usize, 10_000, 100_000] {
             let stream = generate(&SyntheticConfig {
@@ -32,28 +34,30 @@ fn main() {
                 ..SyntheticConfig::default()
             })
             .expect("synthetic stream");
-            let fix_steps: std::collections::HashSet<usize> = (0..steps)
-                .filter(|j| j % SyntheticConfig::default().fix_every == 0)
-                .collect();
             let out = run(stream.steps, &stream.fixes, &config, &[method], false).expect("fusion");
             let m = &out.methods[0];
             // The last 10% of the walk: history between 0.9 n and n.
             let from = steps * 9 / 10;
             let (mut with, mut without) = (Vec::new(), Vec::new());
-            for (j, us) in m.update_micros.iter().enumerate().skip(from) {
-                if fix_steps.contains(&j) || fix_steps.contains(&(j.saturating_sub(1))) {
+            for (us, &(step, had_fix)) in m.update_micros.iter().zip(&m.update_steps) {
+                if step < from {
+                    continue;
+                }
+                if had_fix {
                     with.push(*us);
                 } else {
                     without.push(*us);
                 }
             }
             println!(
-                "{} | {}-{} | {:.2} / {:.2} | {:.2} / {:.2}",
+                "{} | {}-{} | ({}) {:.2} / {:.2} | ({}) {:.2} / {:.2}",
                 method.label(),
                 from,
                 steps,
+                without.len(),
                 percentile(&mut without.clone(), 0.5),
                 percentile(&mut without, 0.99),
+                with.len(),
                 percentile(&mut with.clone(), 0.5),
                 percentile(&mut with, 0.99),
             );
@@ -81,16 +85,21 @@ fn main() {
                 })
                 .map(|(_, f)| *f)
                 .collect();
-            let first = b.div_ceil(every) * every;
             let mut times = Vec::new();
+            let mut first = 0;
             for _ in 0..20 {
                 let out =
                     run(stream.steps.clone(), &fixes, &config, &[method], false).expect("fusion");
                 let m = &out.methods[0];
-                // A fix is attached when the next step arrives: its update is step first + 1
-                // or first.
-                let t = m.update_micros[first].max(m.update_micros[first + 1]);
-                times.push(t);
+                // The first update after the outage that carried a fix.
+                let (i, &(step, _)) = m
+                    .update_steps
+                    .iter()
+                    .enumerate()
+                    .find(|(_, &(step, had_fix))| had_fix && step >= b)
+                    .expect("a fix after the outage");
+                first = step + 1;
+                times.push(m.update_micros[i]);
             }
             println!(
                 "{} | {outage} | {first} | {:.2}",

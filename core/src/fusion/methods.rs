@@ -94,8 +94,9 @@ pub struct MethodOutput {
     pub realtime: Vec<Step>,
     /// Per-step processing time, microseconds (graph methods).
     pub update_micros: Vec<f64>,
-    /// Per-step processing time of the steps that carried at least one fix, microseconds.
-    pub fix_update_micros: Vec<f64>,
+    /// For each entry of `update_micros`: the index of the step it processed (the history is
+    /// that index + 1 states) and whether the update carried at least one fix.
+    pub update_steps: Vec<(usize, bool)>,
     /// Fixes used (added as factors or blended).
     pub fixes_used: usize,
     /// Robust factors with a zero weight at the end (rejected as outliers).
@@ -132,7 +133,7 @@ pub struct MethodRunner {
     backend: Backend,
     realtime: Vec<Step>,
     micros: Vec<f64>,
-    fix_micros: Vec<f64>,
+    update_steps: Vec<(usize, bool)>,
     record_log: bool,
     log: Option<Vec<LogRow>>,
     fixes_used: usize,
@@ -185,7 +186,7 @@ impl MethodRunner {
             backend: new_backend(method, config)?,
             realtime: Vec::new(),
             micros: Vec::new(),
-            fix_micros: Vec::new(),
+            update_steps: Vec::new(),
             record_log,
             log: record_log.then(Vec::new),
             fixes_used: 0,
@@ -256,9 +257,7 @@ impl MethodRunner {
         if matches!(self.backend, Backend::Paper(_) | Backend::Heading(_)) {
             let us = start.elapsed().as_secs_f64() * 1e6;
             self.micros.push(us);
-            if had_fix {
-                self.fix_micros.push(us);
-            }
+            self.update_steps.push((n - 1, had_fix));
         }
         Ok(())
     }
@@ -740,7 +739,7 @@ impl MethodRunner {
                 smoothed,
                 realtime: self.realtime,
                 update_micros: self.micros,
-                fix_update_micros: self.fix_micros,
+                update_steps: self.update_steps,
                 fixes_used: self.fixes_used,
                 fixes_rejected,
                 fixes_gated: self.fixes_gated,
