@@ -1,9 +1,13 @@
-//! Per-step update cost of the incremental smoother at 1,000, 10,000 and 100,000 steps of
-//! history, with a fix every 3 steps of which 10% are gross outliers (5-30 m off), for both
-//! models. Criterion measures the mean time of one step (push + fix + update) after the chain
-//! has been prefilled to the given length, with the solver settings `run` uses
-//! (`FusionConfig::default().smoother`); a pre-pass also prints the per-update median and
-//! p99 over 30,000 individually timed steps and the memory per step.
+//! Per-step update cost of the incremental smoother at a history of 1,000, 10,000 and 100,000
+//! steps, with a fix every 3 steps of which 10% are gross outliers (5-30 m off), for both
+//! models, with the solver settings `run` uses (`FusionConfig::default().smoother`).
+//!
+//! The history stays within `n` to `n + n / 10` states: each measured run starts from a copy of
+//! the chain prefilled to `n` states and times at most `n / 10` steps (push + fix + update)
+//! before starting again from a fresh copy (the copies are not timed). Criterion reports the
+//! mean time of one step; a pre-pass prints the per-update median and p99 of 30,000
+//! individually timed steps in the same windows, for steps with a fix and without one
+//! separately, and the memory per step.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -27,6 +31,7 @@ const STEP: f64 = 0.7;
 const TIMED_STEPS: usize = 30_000;
 
 /// A walk generator: true path along slowly turning headings, noisy PDR, noisy fixes.
+#[derive(Clone)]
 struct Walk {
     rng: ChaCha8Rng,
     k: usize,
@@ -89,7 +94,7 @@ impl Walk {
     }
 }
 
-trait Model {
+trait Model: Clone {
     fn start() -> Self;
     fn step(&mut self, s: &Sample);
     fn len(&self) -> usize;
@@ -214,25 +219,62 @@ fn prefilled<M: Model>(n: usize, walk: &mut Walk) -> M {
     m
 }
 
-/// Per-update median and p99 (microseconds) over individually timed steps, and bytes per step.
-fn report<M: Model>(name: &str, n: usize) {
-    let mut walk = Walk::new();
-    let mut m: M = prefilled(n, &mut walk);
-    let mut micros: Vec<f64> = (0..TIMED_STEPS)
-        .map(|_| {
-            let s = walk.next();
-            let t = Instant::now();
-            m.step(&s);
-            t.elapsed().as_secs_f64() * 1e6
-        })
-        .collect();
-    micros.sort_by(f64::total_cmp);
+/// The longest run of steps timed from one copy of a chain prefilled to `n` states.
+fn window(n: usize) -> usize {
+    (n / 10).max(1)
+}
+
+/// Runs `count` steps on copies of `base` (prefilled to `n` states, `walk` positioned after
+/// it), at most `window(n)` steps per copy; `time` sees each step and its sample and returns
+/// what it measured. The copies are made outside the measured steps.
+fn in_windows<M: Model, T>(
+    base: &M,
+    walk: &Walk,
+    n: usize,
+    count: usize,
+    mut time: impl FnMut(&mut M, &Sample) -> T,
+) -> Vec<T> {
+    let mut out = Vec::with_capacity(count);
+    while out.len() < count {
+        let (mut m, mut w) = (base.clone(), walk.clone());
+        for _ in 0..window(n).min(count - out.len()) {
+            let s = w.next();
+            out.push(time(&mut m, &s));
+        }
+    }
+    out
+}
+
+fn median_p99(v: &mut [f64]) -> (f64, f64) {
+    v.sort_by(f64::total_cmp);
+    (v[v.len() / 2], v[v.len() * 99 / 100])
+}
+
+/// Per-update median and p99 (microseconds) of individually timed steps with and without a
+/// fix, history `n` to `n + window(n)`, and bytes per step.
+fn report<M: Model>(name: &str, base: &M, walk: &Walk, n: usize) {
+    let timed = in_windows(base, walk, n, TIMED_STEPS, |m, s| {
+        let t = Instant::now();
+        m.step(s);
+        (s.fix.is_some(), t.elapsed().as_secs_f64() * 1e6)
+    });
+    let (mut with, mut without): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
+    for (fix, us) in timed {
+        if fix {
+            with.push(us);
+        } else {
+            without.push(us);
+        }
+    }
+    let (wm, wp) = median_p99(&mut with);
+    let (om, op) = median_p99(&mut without);
     println!(
-        "{name} history {n}: per-update median {:.3} us, p99 {:.3} us, max {:.1} us; memory {:.0} bytes/step",
-        micros[micros.len() / 2],
-        micros[micros.len() * 99 / 100],
-        micros[micros.len() - 1],
-        m.memory() as f64 / m.len() as f64
+        "{name} history {n}-{}: steps with a fix ({}) median {wm:.3} us, p99 {wp:.3} us; \
+         without ({}) median {om:.3} us, p99 {op:.3} us; memory {:.0} bytes/step",
+        n + window(n),
+        with.len(),
+        without.len(),
+        base.memory() as f64 / base.len() as f64
     );
 }
 
@@ -241,13 +283,18 @@ fn bench_model<M: Model>(c: &mut Criterion, name: &str) {
     group.measurement_time(Duration::from_secs(3));
     group.warm_up_time(Duration::from_millis(500));
     for n in [1_000usize, 10_000, 100_000] {
-        report::<M>(name, n);
         let mut walk = Walk::new();
-        let mut m: M = prefilled(n, &mut walk);
+        let base: M = prefilled(n, &mut walk);
+        report(name, &base, &walk, n);
         group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
-            b.iter(|| {
-                let s = walk.next();
-                m.step(black_box(&s));
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                in_windows(&base, &walk, n, iters as usize, |m, s| {
+                    let t = Instant::now();
+                    m.step(black_box(s));
+                    total += t.elapsed();
+                });
+                total
             })
         });
     }
