@@ -5,5 +5,6 @@
 pub mod build;
 pub mod colmap;
 pub mod covisibility;
+pub mod mapping_pairs;
 pub mod store;
 pub mod tags;

@@ -32,6 +32,8 @@ enum Command {
     Simulate(cmd::simulate::Args),
     /// Build a learned-feature map from a COLMAP model of the database images.
     BuildMap(cmd::build_map::Args),
+    /// Retrieval pairs for COLMAP mapping: each image's top-K most similar others (hloc format).
+    Pairs(cmd::pairs::Args),
     /// Show what a map holds.
     MapInfo(cmd::map_info::Args),
     /// Relocalize query photos against a map (hloc results format, per-query log).
@@ -55,6 +57,7 @@ fn main() -> ExitCode {
         Command::Fuse(args) => cmd::fuse::execute(args),
         Command::Simulate(args) => cmd::simulate::execute(args),
         Command::BuildMap(args) => cmd::build_map::execute(args),
+        Command::Pairs(args) => cmd::pairs::execute(args),
         Command::MapInfo(args) => cmd::map_info::execute(args),
         Command::Localize(args) => cmd::localize::execute(args),
         Command::EvalLoc(args) => cmd::eval_loc::execute(args),

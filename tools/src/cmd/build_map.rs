@@ -84,13 +84,21 @@ pub const DEFAULT_MAX_KEYPOINTS: usize = 2048;
 /// Default `--pairs-per-image`.
 pub const DEFAULT_PAIRS_PER_IMAGE: usize = 10;
 
-/// One progress bar per stage.
-struct Bars {
+/// One progress bar per stage (also used by `pairs`).
+pub(crate) struct Bars {
     bar: Mutex<Option<ProgressBar>>,
 }
 
 impl Bars {
-    fn event(&self, e: ProgressEvent) {
+    /// No bar yet.
+    pub(crate) fn new() -> Self {
+        Self {
+            bar: Mutex::new(None),
+        }
+    }
+
+    /// Shows one progress event.
+    pub(crate) fn event(&self, e: ProgressEvent) {
         let Ok(mut slot) = self.bar.lock() else {
             return;
         };
@@ -175,9 +183,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let features = OrtFeatures::new(&extractor, workers, MatchConfig::preset(kind))?;
 
-    let bars = Bars {
-        bar: Mutex::new(None),
-    };
+    let bars = Bars::new();
     let report = run(&config, &features, global, &|e| bars.event(e))
         .with_context(|| format!("build-map {}", args.out.display()))?;
 

@@ -1,0 +1,89 @@
+//! `reloc-pdr pairs`: retrieval pairs for COLMAP mapping (`reloc_pdr_maps::mapping_pairs`),
+//! each image's top-K most similar others by VLAD, in hloc's `name0 name1` format.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+
+use reloc_pdr_core::features::{ExtractorConfig, FeatureKind, MatchConfig};
+use reloc_pdr_maps::build::features::OrtFeatures;
+use reloc_pdr_maps::build::global::VladBackend;
+use reloc_pdr_maps::mapping_pairs::{list_images, retrieval_pairs, write_pairs};
+
+use super::build_map::{Bars, DEFAULT_MAX_KEYPOINTS};
+
+/// Arguments of `reloc-pdr pairs`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Folder of the mapping images (searched recursively; names in the output are relative
+    /// to it, as COLMAP names images).
+    #[arg(long)]
+    images: PathBuf,
+    /// Partners retrieved per image (the paper: 50).
+    #[arg(long, default_value_t = 50)]
+    top: usize,
+    /// Output pairs file (`name0 name1` per line, each unordered pair once).
+    #[arg(long)]
+    out: PathBuf,
+    /// Local features for the VLAD vocabulary: xfeat or superpoint.
+    #[arg(long, default_value = "xfeat")]
+    features: String,
+    /// The local-feature ONNX model (default: .deps/models/xfeat.onnx).
+    #[arg(long)]
+    feature_model: Option<PathBuf>,
+    /// A NetVLAD ONNX model instead of VLAD (not part of this build yet: refused).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Keypoints kept per image.
+    #[arg(long, default_value_t = DEFAULT_MAX_KEYPOINTS)]
+    max_keypoints: usize,
+    /// Parallel feature extractors (default: the cores).
+    #[arg(long)]
+    workers: Option<usize>,
+}
+
+/// Runs the command.
+pub fn execute(args: Args) -> anyhow::Result<()> {
+    if let Some(m) = &args.model {
+        bail!(
+            "--model {}: the NetVLAD ONNX backend is not part of this build yet; leave --model \
+             out to use VLAD over the images' own local features",
+            m.display()
+        );
+    }
+    if args.top == 0 {
+        bail!("--top must be at least 1");
+    }
+    if args.max_keypoints == 0 {
+        bail!("--max-keypoints must be at least 1");
+    }
+    let t = Instant::now();
+    let kind: FeatureKind = args.features.parse()?;
+    let names = list_images(&args.images)?;
+    let mut extractor = ExtractorConfig::new(kind);
+    extractor.model = args.feature_model.clone();
+    extractor.intra_threads = 1;
+    extractor.decoder.max_keypoints = Some(args.max_keypoints);
+    let workers = args
+        .workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let features = OrtFeatures::new(&extractor, workers, MatchConfig::preset(kind))?;
+    let vlad = VladBackend::default();
+    let bars = Bars::new();
+    let pairs = retrieval_pairs(&args.images, &names, args.top, &features, &vlad, &|e| {
+        bars.event(e)
+    })
+    .with_context(|| format!("pairs for {}", args.images.display()))?;
+    write_pairs(&args.out, &names, &pairs)?;
+    println!(
+        "{}: {} pairs over {} images (top {} each, {}), {:.1} s",
+        args.out.display(),
+        pairs.len(),
+        names.len(),
+        args.top,
+        vlad.name(),
+        t.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
