@@ -9,9 +9,13 @@
 //! `cargo test --release -p reloc-pdr --test cli_build_map -- --ignored --nocapture`.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use reloc_pdr_core::shared_data::shared_path;
+
+#[path = "support/run_cli.rs"]
+mod run_cli;
+use run_cli::reloc;
 
 fn xfeat() -> Option<PathBuf> {
     let Some(p) = shared_path("models/xfeat.onnx") else {
@@ -20,20 +24,6 @@ fn xfeat() -> Option<PathBuf> {
     };
     assert!(p.is_file(), "{} missing", p.display());
     Some(p)
-}
-
-fn reloc(args: &[&str]) -> Output {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let ort = std::env::var("ORT_DYLIB_PATH").unwrap_or_else(|_| {
-        root.join(".deps/libonnxruntime.so.1.31.1")
-            .to_string_lossy()
-            .into_owned()
-    });
-    Command::new(env!("CARGO_BIN_EXE_reloc-pdr"))
-        .args(args)
-        .env("ORT_DYLIB_PATH", ort)
-        .output()
-        .expect("run reloc-pdr")
 }
 
 const CAMERAS: &str = "1 PINHOLE 640 480 500 500 320 240\n";

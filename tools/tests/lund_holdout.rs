@@ -22,28 +22,18 @@
 #![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use reloc_pdr_core::shared_data::shared_path;
+
+#[path = "support/run_cli.rs"]
+mod run_cli;
 use reloc_pdr_maps::colmap::read_model;
 use reloc_pdr_maps::store::Map;
+use run_cli::reloc;
 
 /// The held-out photos (spread over the walk around the building).
 const HELD_OUT: [&str; 3] = ["05.jpg", "15.jpg", "25.jpg"];
-
-fn reloc(args: &[&str]) -> Output {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let ort = std::env::var("ORT_DYLIB_PATH").unwrap_or_else(|_| {
-        root.join(".deps/libonnxruntime.so.1.31.1")
-            .to_string_lossy()
-            .into_owned()
-    });
-    Command::new(env!("CARGO_BIN_EXE_reloc-pdr"))
-        .args(args)
-        .env("ORT_DYLIB_PATH", ort)
-        .output()
-        .unwrap()
-}
 
 fn ok(o: &Output) -> String {
     assert!(

@@ -174,14 +174,12 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     if args.global_model.is_some() && args.global != "netvlad" {
         bail!("--global-model is only used with --global netvlad");
     }
-    let mut extractor = ExtractorConfig::new(kind);
-    extractor.model = args.feature_model.clone();
-    extractor.intra_threads = 1;
-    extractor.decoder.max_keypoints = Some(args.max_keypoints);
-    let workers = args
-        .workers
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let features = OrtFeatures::new(&extractor, workers, MatchConfig::preset(kind))?;
+    let features = feature_pool(
+        kind,
+        args.feature_model.clone(),
+        args.max_keypoints,
+        args.workers,
+    )?;
 
     let bars = Bars::new();
     let report = run(&config, &features, global, &|e| bars.event(e))
@@ -256,4 +254,26 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         println!("  gravity vs surveyed frame {g:.3} deg");
     }
     Ok(())
+}
+
+/// The extraction workers of `build-map` and `pairs`: `workers` feature networks (default: one
+/// per core) of one intra-op thread each, keeping the `max_keypoints` best, with the feature's
+/// matching preset.
+pub(crate) fn feature_pool(
+    kind: FeatureKind,
+    model: Option<PathBuf>,
+    max_keypoints: usize,
+    workers: Option<usize>,
+) -> anyhow::Result<OrtFeatures> {
+    let mut extractor = ExtractorConfig::new(kind);
+    extractor.model = model;
+    extractor.intra_threads = 1;
+    extractor.decoder.max_keypoints = Some(max_keypoints);
+    let workers =
+        workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    Ok(OrtFeatures::new(
+        &extractor,
+        workers,
+        MatchConfig::preset(kind),
+    )?)
 }

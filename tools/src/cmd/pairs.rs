@@ -6,12 +6,11 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 
-use reloc_pdr_core::features::{ExtractorConfig, FeatureKind, MatchConfig};
-use reloc_pdr_maps::build::features::OrtFeatures;
+use reloc_pdr_core::features::FeatureKind;
 use reloc_pdr_maps::build::global::VladBackend;
 use reloc_pdr_maps::mapping_pairs::{list_images, retrieval_pairs, write_pairs};
 
-use super::build_map::{Bars, DEFAULT_MAX_KEYPOINTS};
+use super::build_map::{feature_pool, Bars, DEFAULT_MAX_KEYPOINTS};
 
 /// Arguments of `reloc-pdr pairs`.
 #[derive(Debug, clap::Args)]
@@ -61,14 +60,12 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     let t = Instant::now();
     let kind: FeatureKind = args.features.parse()?;
     let names = list_images(&args.images)?;
-    let mut extractor = ExtractorConfig::new(kind);
-    extractor.model = args.feature_model.clone();
-    extractor.intra_threads = 1;
-    extractor.decoder.max_keypoints = Some(args.max_keypoints);
-    let workers = args
-        .workers
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let features = OrtFeatures::new(&extractor, workers, MatchConfig::preset(kind))?;
+    let features = feature_pool(
+        kind,
+        args.feature_model.clone(),
+        args.max_keypoints,
+        args.workers,
+    )?;
     let vlad = VladBackend::default();
     let bars = Bars::new();
     let pairs = retrieval_pairs(&args.images, &names, args.top, &features, &vlad, &|e| {

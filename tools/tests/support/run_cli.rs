@@ -1,0 +1,20 @@
+//! Runs the `reloc-pdr` binary of this build with the ONNX Runtime of `.deps` (or
+//! `ORT_DYLIB_PATH`); shared by the CLI tests that need the feature network.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+/// `reloc-pdr ARGS`, waited for, its output captured.
+pub fn reloc(args: &[&str]) -> Output {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let ort = std::env::var("ORT_DYLIB_PATH").unwrap_or_else(|_| {
+        root.join(".deps/libonnxruntime.so.1.31.1")
+            .to_string_lossy()
+            .into_owned()
+    });
+    Command::new(env!("CARGO_BIN_EXE_reloc-pdr"))
+        .args(args)
+        .env("ORT_DYLIB_PATH", ort)
+        .output()
+        .expect("run reloc-pdr")
+}
