@@ -16,6 +16,7 @@
 #   CAMERA_MODEL=SIMPLE_RADIAL     COLMAP camera model; one camera is shared by all images
 #   THREADS=N                      default: all cores
 #   INIT_MIN_TRI_ANGLE=4, INIT_MIN_NUM_INLIERS=50   mapper initialisation (see below)
+#   MAPPER_TRIES=3                 mapping attempts while the largest model misses images
 # Headless: runs with QT_QPA_PLATFORM=offscreen.
 set -euo pipefail
 
@@ -90,12 +91,17 @@ if [ "$N_IMAGES" -lt 2 ]; then
   exit 1
 fi
 THREADS=${THREADS:-$(nproc)}
+TRIES=${MAPPER_TRIES:-3}
+if ! [ "$TRIES" -ge 1 ] 2>/dev/null; then
+  echo "error: MAPPER_TRIES must be a positive integer, got $TRIES" >&2
+  exit 1
+fi
 CAMERA_MODEL=${CAMERA_MODEL:-SIMPLE_RADIAL}
 if [ -z "${MATCHER:-}" ]; then
   if [ "$N_IMAGES" -le 150 ]; then MATCHER=exhaustive; else MATCHER=sequential; fi
 fi
 
-mkdir -p "$OUT/sparse" "$OUT/model"
+mkdir -p "$OUT"
 DB="$OUT/database.db"
 rm -f "$DB"
 log() { echo "[colmap_sfm] $*" >&2; }
@@ -135,36 +141,64 @@ case "$MATCHER" in
     exit 1 ;;
 esac
 
-log "mapping"
-rm -rf "$OUT/sparse"/*
 # Initialisation relaxed for walking captures (forward motion, small baselines between
 # neighbouring frames, weak texture): COLMAP's defaults are 16 degrees and 100 inliers.
 # Bundle adjustment capped at 20 global / 10 local iterations and run less often (every 40 %
 # growth instead of 10 %): on 66 images this takes the mapper from 5 min to 40 s on 2 cores
 # with the same registration.
-run mapper mapper --database_path "$DB" --image_path "$IMAGES" --output_path "$OUT/sparse" \
-  --Mapper.num_threads "$THREADS" \
-  --Mapper.init_min_tri_angle "${INIT_MIN_TRI_ANGLE:-4}" \
-  --Mapper.init_min_num_inliers "${INIT_MIN_NUM_INLIERS:-50}" \
-  --Mapper.abs_pose_min_num_inliers 15 \
-  --Mapper.ba_global_max_num_iterations 20 --Mapper.ba_local_max_num_iterations 10 \
-  --Mapper.ba_global_images_ratio 1.4 --Mapper.ba_global_points_ratio 1.4
+map_once() {
+  run mapper mapper --database_path "$DB" --image_path "$IMAGES" --output_path "$1" \
+    --Mapper.num_threads "$THREADS" \
+    --Mapper.init_min_tri_angle "${INIT_MIN_TRI_ANGLE:-4}" \
+    --Mapper.init_min_num_inliers "${INIT_MIN_NUM_INLIERS:-50}" \
+    --Mapper.abs_pose_min_num_inliers 15 \
+    --Mapper.ba_global_max_num_iterations 20 --Mapper.ba_local_max_num_iterations 10 \
+    --Mapper.ba_global_images_ratio 1.4 --Mapper.ba_global_points_ratio 1.4
+}
+# The largest model of a mapper output folder: exports it as text to $2 and prints
+# "<registered images> <model folder>" (0 and nothing when the folder holds no model).
+largest_model() {
+  local dir=$1 export_to=$2 model tmp n best="" best_n=0
+  for model in "$dir"/*/; do
+    [ -d "$model" ] || continue
+    tmp=$(mktemp -d)
+    colmap model_converter --input_path "$model" --output_path "$tmp" --output_type TXT >/dev/null 2>&1
+    n=$(sed -n 's/^# Number of images: \([0-9]*\).*/\1/p' "$tmp/images.txt")
+    if [ "${n:-0}" -gt "$best_n" ]; then
+      best_n=$n
+      best=$model
+      rm -rf "$export_to"
+      mv "$tmp" "$export_to"
+    else
+      rm -rf "$tmp"
+    fi
+  done
+  echo "$best_n $best"
+}
 
+# COLMAP's mapper is not deterministic (RANSAC seeds, multi-threaded bundle adjustment): on a
+# walk it now and then loses the thread and splits the images into several models. When the
+# largest model misses images, mapping (a small part of the run: matching dominates) is tried
+# again, up to MAPPER_TRIES times, and the attempt with the largest model is kept.
+rm -rf "$OUT/sparse" "$OUT/model" "$OUT"/sparse.try "$OUT"/model.try
+mkdir -p "$OUT/sparse"
+best_n=0
 best=""
-best_n=-1
-for model in "$OUT"/sparse/*/; do
-  [ -d "$model" ] || continue
-  tmp=$(mktemp -d)
-  colmap model_converter --input_path "$model" --output_path "$tmp" --output_type TXT >/dev/null 2>&1
-  n=$(sed -n 's/^# Number of images: \([0-9]*\).*/\1/p' "$tmp/images.txt")
+for try in $(seq 1 "$TRIES"); do
+  log "mapping (attempt $try of at most $TRIES)"
+  mkdir -p "$OUT/sparse.try"
+  map_once "$OUT/sparse.try"
+  read -r n model < <(largest_model "$OUT/sparse.try" "$OUT/model.try")
+  log "attempt $try: largest model has $n of $N_IMAGES images"
   if [ "$n" -gt "$best_n" ]; then
     best_n=$n
-    best=$model
-    rm -rf "$OUT/model"
-    mv "$tmp" "$OUT/model"
-  else
-    rm -rf "$tmp"
+    rm -rf "$OUT/sparse" "$OUT/model"
+    mv "$OUT/sparse.try" "$OUT/sparse"
+    mv "$OUT/model.try" "$OUT/model"
+    best=$OUT/sparse/$(basename "$model")/
   fi
+  rm -rf "$OUT/sparse.try" "$OUT/model.try"
+  [ "$best_n" -ge "$N_IMAGES" ] && break
 done
 if [ -z "$best" ]; then
   echo "error: COLMAP reconstructed no model (see $OUT/mapper.log)" >&2
