@@ -13,7 +13,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use reloc_pdr_core::io::write_atomic;
-use reloc_pdr_core::live::photos::PhotoStream;
+use reloc_pdr_core::live::photos::{Photo, PhotoStream};
 use reloc_pdr_core::trajectory::{read_tum, TumPose};
 
 use crate::error::{EvalError, Result};
@@ -209,35 +209,78 @@ pub fn degrade_photos(
             out_dir.display()
         )));
     }
-    std::fs::create_dir_all(out_dir).map_err(|e| reloc_pdr_core::Error::io(out_dir, e))?;
-    let black = out_dir.join("black.png");
-    write_black_image(&stream.photos()[0].path, &black)?;
-    let black = absolute(&black)?;
+    // Everything that reads happens before anything is written.
     let offset = camera.map_or(0.0, |c| c.clock_offset_s);
-    if camera.is_some() {
-        let json = images_csv.with_file_name("camera.json");
-        let text = std::fs::read(&json).map_err(|e| reloc_pdr_core::Error::io(&json, e))?;
-        let target = out_dir.join("camera.json");
-        write_atomic(&target, |w| {
-            w.write_all(&text)
-                .map_err(|e| reloc_pdr_core::Error::io(&target, e))
-        })?;
-    }
-
+    let camera_json = match camera {
+        Some(_) => {
+            let json = images_csv.with_file_name("camera.json");
+            Some(std::fs::read(&json).map_err(|e| reloc_pdr_core::Error::io(&json, e))?)
+        }
+        None => None,
+    };
     let photos = stream.photos();
-    let mut files = Vec::with_capacity(photos.len());
+    let (w, h) = image::image_dimensions(&photos[0].path).map_err(|e| {
+        reloc_pdr_core::Error::invalid(&photos[0].path, format!("cannot read the image size: {e}"))
+    })?;
+    let mut sources = Vec::with_capacity(photos.len());
     for (photo, change) in photos.iter().zip(&changes) {
-        files.push(match change {
-            PhotoChange::Kept => absolute(&photo.path)?,
-            PhotoChange::Replaced { source, .. } => absolute(&photos[*source].path)?,
-            PhotoChange::Blacked | PhotoChange::BlackedOut => black.clone(),
+        sources.push(match change {
+            PhotoChange::Kept => Some(absolute(&photo.path)?),
+            PhotoChange::Replaced { source, .. } => Some(absolute(&photos[*source].path)?),
+            PhotoChange::Blacked | PhotoChange::BlackedOut => None,
         });
     }
+    std::fs::create_dir_all(out_dir).map_err(|e| reloc_pdr_core::Error::io(out_dir, e))?;
+    let black = absolute(out_dir)?.join("black.png");
+    let files: Vec<PathBuf> = sources
+        .into_iter()
+        .map(|f| f.unwrap_or_else(|| black.clone()))
+        .collect();
+    let written = [
+        black.clone(),
+        out_dir.join("camera.json"),
+        out_dir.join("images.csv"),
+    ];
+    let write_all = || -> Result<()> {
+        write_black_image(w, h, &black)?;
+        if let Some(text) = &camera_json {
+            let target = out_dir.join("camera.json");
+            write_atomic(&target, |out| {
+                out.write_all(text)
+                    .map_err(|e| reloc_pdr_core::Error::io(&target, e))
+            })?;
+        }
+        write_stream_files(out_dir, photos, &files, &changes, offset)
+    };
+    if let Err(e) = write_all() {
+        // No half-written output: what was written before the failure goes too.
+        for f in &written {
+            let _ = std::fs::remove_file(f);
+        }
+        return Err(e);
+    }
+    let count = |f: fn(&PhotoChange) -> bool| changes.iter().filter(|c| f(c)).count();
+    Ok(DegradationSummary {
+        photos: photos.len(),
+        replaced: count(|c| matches!(c, PhotoChange::Replaced { .. })),
+        blacked: count(|c| *c == PhotoChange::Blacked),
+        blacked_out: count(|c| *c == PhotoChange::BlackedOut),
+    })
+}
+
+/// `images.csv` (photo times on the camera clock, `offset` added back) and `degradation.csv`.
+fn write_stream_files(
+    out_dir: &Path,
+    photos: &[Photo],
+    files: &[PathBuf],
+    changes: &[PhotoChange],
+    offset: f64,
+) -> Result<()> {
     let images_out = out_dir.join("images.csv");
     write_atomic(&images_out, |w| {
         let err = |e| reloc_pdr_core::Error::io(&images_out, e);
         writeln!(w, "t,file").map_err(err)?;
-        for (photo, file) in photos.iter().zip(&files) {
+        for (photo, file) in photos.iter().zip(files) {
             writeln!(w, "{:.6},{}", photo.t + offset, file.display()).map_err(err)?;
         }
         Ok(())
@@ -246,7 +289,7 @@ pub fn degrade_photos(
     write_atomic(&log, |w| {
         let err = |e| reloc_pdr_core::Error::io(&log, e);
         writeln!(w, "index,t,change,file,source,distance_m").map_err(err)?;
-        for ((photo, file), change) in photos.iter().zip(&files).zip(&changes) {
+        for ((photo, file), change) in photos.iter().zip(files).zip(changes) {
             let (source, distance) = match change {
                 PhotoChange::Replaced { source, distance_m } => {
                     (source.to_string(), format!("{distance_m:.3}"))
@@ -267,13 +310,7 @@ pub fn degrade_photos(
         }
         Ok(())
     })?;
-    let count = |f: fn(&PhotoChange) -> bool| changes.iter().filter(|c| f(c)).count();
-    Ok(DegradationSummary {
-        photos: photos.len(),
-        replaced: count(|c| matches!(c, PhotoChange::Replaced { .. })),
-        blacked: count(|c| *c == PhotoChange::Blacked),
-        blacked_out: count(|c| *c == PhotoChange::BlackedOut),
-    })
+    Ok(())
 }
 
 /// Cumulative horizontal distance along the ground truth at each pose.
@@ -301,10 +338,7 @@ fn nearest_pose(truth: &[TumPose], t: f64) -> usize {
     }
 }
 
-fn write_black_image(like: &Path, target: &Path) -> Result<()> {
-    let (w, h) = image::image_dimensions(like).map_err(|e| {
-        reloc_pdr_core::Error::invalid(like, format!("cannot read the image size: {e}"))
-    })?;
+fn write_black_image(w: u32, h: u32, target: &Path) -> Result<()> {
     let tmp = target.with_extension("png.tmp");
     image::GrayImage::new(w, h)
         .save_with_format(&tmp, image::ImageFormat::Png)
@@ -431,5 +465,33 @@ mod tests {
         assert_eq!(log.lines().filter(|l| l.contains(",blackout,")).count(), 11);
         let again = degrade_photos(&src.join("images.csv"), &src.join("gt.tum"), &out, &config);
         assert!(again.unwrap_err().to_string().contains("already holds"));
+    }
+
+    #[test]
+    fn a_late_failure_leaves_no_output() {
+        let dir = tempfile::tempdir().unwrap();
+        let src = dir.path().join("query");
+        std::fs::create_dir_all(src.join("images")).unwrap();
+        let mut csv = String::from("t,file\n");
+        let mut tum = String::new();
+        for i in 0..40 {
+            let name = format!("images/{i:03}.png");
+            image::GrayImage::new(4, 4).save(src.join(&name)).unwrap();
+            csv.push_str(&format!("{i}.0,{name}\n"));
+            tum.push_str(&format!("{i}.0 {i}.0 0 0 0 0 0 1\n"));
+        }
+        std::fs::write(src.join("images.csv"), csv).unwrap();
+        std::fs::write(src.join("gt.tum"), tum).unwrap();
+        let out = dir.path().join("degraded");
+        // The last file cannot be written: a folder stands where degradation.csv goes.
+        std::fs::create_dir_all(out.join("degradation.csv").join("x")).unwrap();
+        let config = DegradationConfig {
+            black_fraction: 0.2,
+            ..DegradationConfig::default()
+        };
+        let err = degrade_photos(&src.join("images.csv"), &src.join("gt.tum"), &out, &config);
+        assert!(err.unwrap_err().to_string().contains("degradation.csv"));
+        assert!(!out.join("black.png").exists());
+        assert!(!out.join("images.csv").exists());
     }
 }
