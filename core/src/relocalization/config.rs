@@ -7,6 +7,7 @@ use crate::{Error, Result};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PnpConfig {
     /// Largest reprojection error of an inlier, pixels (at the query image's resolution).
+    /// [`PNP_THRESHOLD_PX`] by default.
     pub max_error_px: f64,
     /// RANSAC iterations (OpenCV's cap; it stops earlier at `confidence`).
     pub iterations: i32,
@@ -23,13 +24,23 @@ pub struct PnpConfig {
     pub ransac_points: Option<usize>,
 }
 
+/// Default [`PnpConfig::max_error_px`]. A looser threshold lets a pose shifted along a long
+/// corridor keep its far points as inliers while the near ones fit a repeated pattern (floor
+/// tiles) one period away: on `corridor` seed 1, 8 px put 33 % of the photos more than 5 m off,
+/// 4 px 21 % (a training figure; see the README).
+pub const PNP_THRESHOLD_PX: f64 = 4.0;
+
+/// Default [`RelocConfig::ambiguity_m`]: further apart than this, two 3-D points matched by one
+/// query keypoint are two instances of a pattern, not one feature triangulated twice.
+pub const AMBIGUITY_M: f64 = 0.25;
+
 /// Default [`PnpConfig::ransac_points`] (chosen on `tiny` seed 7: a training figure).
 pub const RANSAC_POINTS: usize = 200;
 
 impl Default for PnpConfig {
     fn default() -> Self {
         Self {
-            max_error_px: 8.0,
+            max_error_px: PNP_THRESHOLD_PX,
             iterations: 1000,
             confidence: 0.9999,
             min_correspondences: 12,
@@ -85,6 +96,12 @@ pub struct RelocConfig {
     /// ([`super::LocalizationMap::keypoint_budget`]): more query keypoints than the database
     /// images have only add matching cost.
     pub query_keypoints: Option<usize>,
+    /// Drops a query keypoint whose matches in the cluster images lead to 3-D points more
+    /// than this far apart (metres): a repeated pattern (floor tiles, doors) matched at
+    /// different instances. Matches within it are one feature: only the most similar is kept.
+    /// `None`: every (query keypoint, 3-D point) pair is a correspondence, as in hloc.
+    /// [`AMBIGUITY_M`] by default.
+    pub ambiguity_m: Option<f64>,
 }
 
 impl Default for RelocConfig {
@@ -99,6 +116,7 @@ impl Default for RelocConfig {
             aliasing: Some(AliasingCheck::default()),
             query_keypoints: None,
             match_cluster_points: false,
+            ambiguity_m: Some(AMBIGUITY_M),
         }
     }
 }
@@ -125,6 +143,12 @@ impl RelocConfig {
         }
         if self.query_keypoints == Some(0) {
             return bad("query_keypoints must be at least 1");
+        }
+        if self
+            .ambiguity_m
+            .is_some_and(|d| !(d > 0.0 && d.is_finite()))
+        {
+            return bad("ambiguity_m must be a positive distance");
         }
         if p.ransac_points.is_some_and(|n| n < 4) {
             return bad("pnp.ransac_points must be at least 4");

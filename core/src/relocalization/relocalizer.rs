@@ -140,6 +140,51 @@ struct Correspondences {
     source: Vec<Vec<usize>>,
 }
 
+impl Correspondences {
+    /// Per query keypoint (`query[k]` is correspondence `k`'s): when all its 3-D points lie
+    /// within `max_spread` metres of its most similar one, that one alone, with the sources of
+    /// all; otherwise none (a repeated pattern matched at different instances). Kept
+    /// correspondences stay in their order.
+    fn without_ambiguous(self, query: &[usize], max_spread: f64) -> Self {
+        let mut groups: HashMap<usize, Vec<usize>> = HashMap::new();
+        for (k, &a) in query.iter().enumerate() {
+            groups.entry(a).or_default().push(k);
+        }
+        let mut keep: Vec<(usize, Vec<usize>)> = Vec::new();
+        for ks in groups.values() {
+            // The most similar; the first of equals.
+            let Some(&best) = ks.iter().max_by(|&&x, &&y| {
+                self.similarity[x]
+                    .total_cmp(&self.similarity[y])
+                    .then(y.cmp(&x))
+            }) else {
+                continue;
+            };
+            if ks
+                .iter()
+                .all(|&k| (self.world[k] - self.world[best]).norm() <= max_spread)
+            {
+                let mut sources: Vec<usize> = ks
+                    .iter()
+                    .flat_map(|&k| self.source[k].iter().copied())
+                    .collect();
+                sources.sort_unstable();
+                sources.dedup();
+                keep.push((best, sources));
+            }
+        }
+        keep.sort_unstable_by_key(|k| k.0);
+        let mut out = Correspondences::default();
+        for (k, sources) in keep {
+            out.world.push(self.world[k]);
+            out.image.push(self.image[k]);
+            out.similarity.push(self.similarity[k]);
+            out.source.push(sources);
+        }
+        out
+    }
+}
+
 /// Per database image: the descriptors of its triangulated keypoints and their 3-D points.
 #[derive(Debug)]
 struct Triangulated {
@@ -414,6 +459,7 @@ impl Relocalizer {
         cache.extend(matched);
         let mut seen: HashMap<(usize, u32), usize> = HashMap::new();
         let mut c = Correspondences::default();
+        let mut query = Vec::new();
         for &i in &cluster.images {
             for &(a, p, sim) in cache.get(&i).map_or(&[][..], |v| v.as_slice()) {
                 match seen.get(&(a, p)) {
@@ -427,11 +473,15 @@ impl Relocalizer {
                         c.image.push(query_kp[a]);
                         c.similarity.push(sim);
                         c.source.push(vec![i]);
+                        query.push(a);
                     }
                 }
             }
         }
-        Ok(c)
+        Ok(match self.config.ambiguity_m {
+            Some(d) => c.without_ambiguous(&query, d),
+            None => c,
+        })
     }
 
     /// Matching against the cluster's 3-D points: the query once against one descriptor per
@@ -570,4 +620,37 @@ impl Relocalizer {
 
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ambiguous_query_keypoints_are_dropped_and_duplicates_merged() {
+        let mut c = Correspondences::default();
+        // (query keypoint, point x, similarity, source image)
+        let rows = [
+            (0, 0.0, 0.9, 0), // keypoint 0: one feature triangulated twice, 2 cm apart
+            (0, 0.02, 0.95, 1),
+            (1, 5.0, 0.8, 0), // keypoint 1: two tile instances 0.6 m apart
+            (1, 5.6, 0.9, 2),
+            (2, 9.0, 0.7, 3), // keypoint 2: a single match
+        ];
+        let mut query = Vec::new();
+        for (a, x, sim, src) in rows {
+            c.world.push(Point3::new(x, 0.0, 3.0));
+            c.image.push([a as f64, 0.0]);
+            c.similarity.push(sim);
+            c.source.push(vec![src]);
+            query.push(a);
+        }
+        let out = c.without_ambiguous(&query, 0.1);
+        assert_eq!(out.world.len(), 2);
+        assert_eq!(out.world[0].x, 0.02);
+        assert_eq!(out.source[0], vec![0, 1]);
+        assert_eq!(out.similarity[0], 0.95);
+        assert_eq!(out.image[1], [2.0, 0.0]);
+        assert_eq!(out.source[1], vec![3]);
+    }
 }

@@ -93,6 +93,10 @@ pub struct Args {
     /// PnP RANSAC iterations (at most; it stops earlier once confident).
     #[arg(long, default_value_t = 1000)]
     ransac_iterations: i32,
+    /// Drop a query keypoint whose matches in the cluster images lead to 3-D points more than
+    /// this many metres apart (a repeated pattern); 0: keep every correspondence.
+    #[arg(long, value_name = "M", default_value_t = reloc_pdr_core::relocalization::config::AMBIGUITY_M)]
+    ambiguity_distance: f64,
     /// The local-feature ONNX model (default: .deps/models/<map's feature>.onnx).
     #[arg(long)]
     feature_model: Option<PathBuf>,
@@ -110,6 +114,9 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     if args.every == 0 || args.threads == 0 {
         bail!("--every and --threads must be at least 1");
     }
+    if !(args.ambiguity_distance >= 0.0 && args.ambiguity_distance.is_finite()) {
+        bail!("--ambiguity-distance must be 0 (off) or a positive distance in metres");
+    }
     let map = Map::open(&args.map)?;
     let lmap = map
         .localization_map()
@@ -124,6 +131,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         max_cluster: args.max_cluster,
         query_keypoints: args.query_keypoints,
         match_cluster_points: args.match_cluster_points,
+        ambiguity_m: (args.ambiguity_distance > 0.0).then_some(args.ambiguity_distance),
         ..RelocConfig::default()
     };
     config.pnp.max_error_px = args.pnp_threshold;

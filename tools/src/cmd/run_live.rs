@@ -73,6 +73,14 @@ pub struct LiveArgs {
     /// against each cluster image.
     #[arg(long)]
     pub match_cluster_points: bool,
+    /// With --map: PnP RANSAC inlier threshold, pixels at the photo's resolution (default:
+    /// the relocalizer's).
+    #[arg(long, value_name = "PX")]
+    pub pnp_threshold: Option<f64>,
+    /// With --map: drop a photo keypoint whose matches lead to 3-D points more than this many
+    /// metres apart (0: keep every correspondence; default: the relocalizer's).
+    #[arg(long, value_name = "M")]
+    pub ambiguity_distance: Option<f64>,
 }
 
 impl LiveArgs {
@@ -94,6 +102,8 @@ impl LiveArgs {
             ("--feature-model", self.feature_model.is_some()),
             ("--no-aliasing-check", self.no_aliasing_check),
             ("--match-cluster-points", self.match_cluster_points),
+            ("--pnp-threshold", self.pnp_threshold.is_some()),
+            ("--ambiguity-distance", self.ambiguity_distance.is_some()),
         ] {
             if given {
                 bail!("{flag} needs --map");
@@ -215,6 +225,15 @@ pub fn run_map(
     };
     if live_args.no_aliasing_check {
         reloc_config.aliasing = None;
+    }
+    if let Some(px) = live_args.pnp_threshold {
+        reloc_config.pnp.max_error_px = px;
+    }
+    if let Some(d) = live_args.ambiguity_distance {
+        if !(d >= 0.0 && d.is_finite()) {
+            bail!("--ambiguity-distance must be 0 (off) or a positive distance in metres");
+        }
+        reloc_config.ambiguity_m = (d > 0.0).then_some(d);
     }
     let reloc = Arc::new(Relocalizer::new(Arc::new(lmap), reloc_config)?);
     let mut extractor = ExtractorConfig::new(kind);
