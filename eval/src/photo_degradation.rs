@@ -414,28 +414,34 @@ mod tests {
         assert!(msg.contains("too short"), "{msg}");
     }
 
-    #[test]
-    fn writes_a_stream_the_pipeline_reads() {
-        let dir = tempfile::tempdir().unwrap();
-        let src = dir.path().join("query");
+    /// `n` grey 8x6 photos at t = i + 0.5 s in `src` (`images.csv`) and a walk along x at
+    /// 1 m/s (`gt.tum`).
+    fn write_query(src: &Path, n: usize) {
         std::fs::create_dir_all(src.join("images")).unwrap();
         let mut csv = String::from("t,file\n");
         let mut tum = String::new();
-        for i in 0..60 {
+        for i in 0..n {
             let name = format!("images/{i:03}.png");
             image::GrayImage::from_pixel(8, 6, image::Luma([200]))
                 .save(src.join(&name))
                 .unwrap();
             csv.push_str(&format!("{:.3},{name}\n", i as f64 + 0.5));
-            tum.push_str(&format!("{}.0 {}.0 0 0 0 0 0 1\n", i, i));
+            tum.push_str(&format!("{i}.0 {i}.0 0 0 0 0 0 1\n"));
         }
         std::fs::write(src.join("images.csv"), csv).unwrap();
+        std::fs::write(src.join("gt.tum"), tum).unwrap();
+    }
+
+    #[test]
+    fn writes_a_stream_the_pipeline_reads() {
+        let dir = tempfile::tempdir().unwrap();
+        let src = dir.path().join("query");
+        write_query(&src, 60);
         std::fs::write(
             src.join("camera.json"),
             r#"{"rate_hz": 1.0, "clock_offset_s": 0.5}"#,
         )
         .unwrap();
-        std::fs::write(src.join("gt.tum"), tum).unwrap();
         let out = dir.path().join("degraded");
         let config = DegradationConfig {
             replace_fraction: 0.1,
@@ -471,17 +477,7 @@ mod tests {
     fn a_late_failure_leaves_no_output() {
         let dir = tempfile::tempdir().unwrap();
         let src = dir.path().join("query");
-        std::fs::create_dir_all(src.join("images")).unwrap();
-        let mut csv = String::from("t,file\n");
-        let mut tum = String::new();
-        for i in 0..40 {
-            let name = format!("images/{i:03}.png");
-            image::GrayImage::new(4, 4).save(src.join(&name)).unwrap();
-            csv.push_str(&format!("{i}.0,{name}\n"));
-            tum.push_str(&format!("{i}.0 {i}.0 0 0 0 0 0 1\n"));
-        }
-        std::fs::write(src.join("images.csv"), csv).unwrap();
-        std::fs::write(src.join("gt.tum"), tum).unwrap();
+        write_query(&src, 40);
         let out = dir.path().join("degraded");
         // The last file cannot be written: a folder stands where degradation.csv goes.
         std::fs::create_dir_all(out.join("degradation.csv").join("x")).unwrap();
