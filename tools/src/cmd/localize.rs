@@ -93,6 +93,9 @@ pub struct Args {
     /// PnP RANSAC iterations (at most; it stops earlier once confident).
     #[arg(long, default_value_t = 1000)]
     ransac_iterations: i32,
+    /// Stop trying clusters once a pose has this many inliers.
+    #[arg(long, value_name = "N", default_value_t = RelocConfig::default().early_stop_inliers)]
+    early_stop_inliers: u32,
     /// Drop a query keypoint whose matches in the cluster images lead to 3-D points more than
     /// this many metres apart (a repeated pattern); 0: keep every correspondence.
     #[arg(long, value_name = "M", default_value_t = reloc_pdr_core::relocalization::config::AMBIGUITY_M)]
@@ -132,6 +135,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         query_keypoints: args.query_keypoints,
         match_cluster_points: args.match_cluster_points,
         ambiguity_m: (args.ambiguity_distance > 0.0).then_some(args.ambiguity_distance),
+        early_stop_inliers: args.early_stop_inliers,
         ..RelocConfig::default()
     };
     config.pnp.max_error_px = args.pnp_threshold;
