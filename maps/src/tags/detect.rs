@@ -14,6 +14,15 @@
 //! it off), `sigma` (Gaussian blur before quad detection, default 0), `max_hamming` (bits
 //! corrected, default 1; 2 or more raises false positives on tag36h11 noticeably).
 //!
+//! Low-light pass (`low_light_sigma`, default 0.8): every image is searched a second time as a
+//! contrast-normalised copy ([`normalise_contrast`]: the 1st..99th percentile grey levels
+//! stretched onto 0..255) with that quad blur; its detections of ids the first pass missed are
+//! added. Dark, noisy frames (night: tags at 15-30 grey levels of contrast under a noise of
+//! 7-10 levels) defeat the plain pass: unblurred, the noise breaks the black square's outline
+//! into many components, and blurred but not stretched, the dark tiles fall under the
+//! library's `min_white_black_diff` (5 levels) and are marked "unknown". Sharp, bright images
+//! lose nothing (the first pass is unchanged and keeps its detections).
+//!
 //! JPEG decoding ([`GreyDecoder`]): the `image` crate by default; `apriltag` uses the AprilTag
 //! library's own baseline decoder (`pjpeg`, compiled into `apriltag-sys`), the one its test
 //! data was made with. The two differ by about 0.7 grey levels per pixel on the library's
@@ -242,6 +251,13 @@ pub struct DetectorConfig {
     pub threads: u8,
     /// Image file decoding.
     pub decoder: GreyDecoder,
+    /// Quad blur of the second, contrast-normalised pass (0: no second pass).
+    #[serde(default = "default_low_light_sigma")]
+    pub low_light_sigma: f32,
+}
+
+fn default_low_light_sigma() -> f32 {
+    0.8
 }
 
 impl Default for DetectorConfig {
@@ -254,6 +270,7 @@ impl Default for DetectorConfig {
             max_hamming: 1,
             threads: 1,
             decoder: GreyDecoder::ImageCrate,
+            low_light_sigma: default_low_light_sigma(),
         }
     }
 }
@@ -274,6 +291,12 @@ impl DetectorConfig {
             return Err(Error::Config(format!(
                 "tag detector sigma must be >= 0, got {}",
                 self.sigma
+            )));
+        }
+        if !(self.low_light_sigma.is_finite() && self.low_light_sigma >= 0.0) {
+            return Err(Error::Config(format!(
+                "tag detector low_light_sigma must be >= 0, got {}",
+                self.low_light_sigma
             )));
         }
         if self.max_hamming > 3 {
@@ -304,9 +327,40 @@ pub struct TagDetection {
     pub decision_margin: f32,
 }
 
+/// The 1st and 99th percentile grey levels of `pixels` stretched onto 0..255 (clipped
+/// outside); an image whose two levels are equal comes back unchanged.
+pub fn normalise_contrast(pixels: &[u8]) -> Vec<u8> {
+    let mut histogram = [0usize; 256];
+    for &p in pixels {
+        histogram[p as usize] += 1;
+    }
+    let level_at = |fraction: f64| {
+        let target = (fraction * pixels.len() as f64).ceil().max(1.0) as usize;
+        let mut seen = 0;
+        histogram
+            .iter()
+            .position(|&n| {
+                seen += n;
+                seen >= target
+            })
+            .unwrap_or(255) as f64
+    };
+    let (lo, hi) = (level_at(0.01), level_at(0.99));
+    if hi <= lo {
+        return pixels.to_vec();
+    }
+    let gain = 255.0 / (hi - lo);
+    pixels
+        .iter()
+        .map(|&p| ((p as f64 - lo) * gain).round().clamp(0.0, 255.0) as u8)
+        .collect()
+}
+
 /// An AprilTag detector (one per thread: the C detector is not shareable).
 pub struct TagDetector {
     detector: Detector,
+    /// The low-light pass's detector (quad blur `low_light_sigma`), when enabled.
+    low_light: Option<Detector>,
     config: DetectorConfig,
 }
 
@@ -325,15 +379,28 @@ impl TagDetector {
     /// [`Error::Config`] for settings out of range or when the library refuses them.
     pub fn new(config: DetectorConfig) -> Result<Self> {
         config.validate()?;
-        let mut detector = DetectorBuilder::new()
-            .add_family_bits(config.family.family(), config.max_hamming)
-            .build()
-            .map_err(|e| Error::Config(format!("AprilTag detector: {e}")))?;
-        detector.set_decimation(config.decimate);
-        detector.set_refine_edges(config.refine_edges);
-        detector.set_sigma(config.sigma);
-        detector.set_thread_number(config.threads);
-        Ok(Self { detector, config })
+        let build = |sigma: f32| -> Result<Detector> {
+            let mut detector = DetectorBuilder::new()
+                .add_family_bits(config.family.family(), config.max_hamming)
+                .build()
+                .map_err(|e| Error::Config(format!("AprilTag detector: {e}")))?;
+            detector.set_decimation(config.decimate);
+            detector.set_refine_edges(config.refine_edges);
+            detector.set_sigma(sigma);
+            detector.set_thread_number(config.threads);
+            Ok(detector)
+        };
+        let detector = build(config.sigma)?;
+        let low_light = if config.low_light_sigma > 0.0 {
+            Some(build(config.low_light_sigma)?)
+        } else {
+            None
+        };
+        Ok(Self {
+            detector,
+            low_light,
+            config,
+        })
     }
 
     /// The settings.
@@ -341,8 +408,9 @@ impl TagDetector {
         &self.config
     }
 
-    /// Detects tags in an 8-bit grey image (row-major, `width * height` bytes), sorted by id
-    /// then by centre (deterministic).
+    /// Detects tags in an 8-bit grey image (row-major, `width * height` bytes): the plain
+    /// pass, then the low-light pass for the ids it missed (module docs); sorted by id then by
+    /// centre (deterministic).
     ///
     /// # Errors
     /// [`Error::Config`] when the buffer does not match the size.
@@ -359,21 +427,16 @@ impl TagDetector {
                 pixels.len()
             )));
         }
-        let mut img = Image::zeros_with_stride(width, height, width)
-            .map_err(|e| Error::Config(format!("AprilTag image buffer: {e}")))?;
-        img.as_slice_mut().copy_from_slice(pixels);
-        let mut out: Vec<TagDetection> = self
-            .detector
-            .detect(&img)
-            .iter()
-            .map(|d| TagDetection {
-                id: d.id() as u32,
-                corners: d.corners(),
-                center: d.center(),
-                hamming: d.hamming() as u32,
-                decision_margin: d.decision_margin(),
-            })
-            .collect();
+        let mut out = run_detector(&mut self.detector, width, height, pixels)?;
+        if let Some(low_light) = self.low_light.as_mut() {
+            let normalised = normalise_contrast(pixels);
+            let extra = run_detector(low_light, width, height, &normalised)?;
+            let missed: Vec<TagDetection> = extra
+                .into_iter()
+                .filter(|d| out.iter().all(|o| o.id != d.id))
+                .collect();
+            out.extend(missed);
+        }
         out.sort_by(|a, b| {
             a.id.cmp(&b.id)
                 .then(a.center[1].total_cmp(&b.center[1]))
@@ -391,6 +454,29 @@ impl TagDetector {
         let (w, h, pixels) = load_grey(path, self.config.decoder)?;
         self.detect_gray(w, h, &pixels)
     }
+}
+
+/// One pass of the C detector over a grey image (size already checked).
+fn run_detector(
+    detector: &mut Detector,
+    width: usize,
+    height: usize,
+    pixels: &[u8],
+) -> Result<Vec<TagDetection>> {
+    let mut img = Image::zeros_with_stride(width, height, width)
+        .map_err(|e| Error::Config(format!("AprilTag image buffer: {e}")))?;
+    img.as_slice_mut().copy_from_slice(pixels);
+    Ok(detector
+        .detect(&img)
+        .iter()
+        .map(|d| TagDetection {
+            id: d.id() as u32,
+            corners: d.corners(),
+            center: d.center(),
+            hamming: d.hamming() as u32,
+            decision_margin: d.decision_margin(),
+        })
+        .collect())
 }
 
 /// Detects tags in many image files in parallel (rayon, one detector per worker), results in
@@ -419,6 +505,127 @@ pub fn detect_files<P: AsRef<Path> + Sync>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// tag36h11 `id` as the AprilTag library draws it (10 x 10 modules, white border; 0 black,
+    /// 255 white), row-major.
+    fn tag36h11_modules(id: i32) -> Vec<u8> {
+        extern "C" {
+            // In the bundled apriltag.h and apriltag-sys's static library, not its bindings.
+            fn apriltag_to_image(
+                fam: *mut apriltag_sys::apriltag_family_t,
+                idx: std::os::raw::c_int,
+            ) -> *mut apriltag_sys::image_u8_t;
+        }
+        // SAFETY: a valid family and an id below its code count; the image is read within
+        // its width/height/stride, then both are freed once.
+        unsafe {
+            let fam = apriltag_sys::tag36h11_create();
+            let im = apriltag_to_image(fam, id);
+            let (w, h, stride) = (
+                (*im).width as usize,
+                (*im).height as usize,
+                (*im).stride as usize,
+            );
+            let mut out = Vec::with_capacity(w * h);
+            for y in 0..h {
+                out.extend_from_slice(std::slice::from_raw_parts((*im).buf.add(y * stride), w));
+            }
+            apriltag_sys::image_u8_destroy(im);
+            apriltag_sys::tag36h11_destroy(fam);
+            assert_eq!((w, h), (10, 10));
+            out
+        }
+    }
+
+    /// A night frame in miniature: tag `id` of `module` px per module at (`x0`, `y0`) on a dark
+    /// wall, black 12 and white 34 grey levels (the wall 30), Gaussian noise of `noise` levels
+    /// (deterministic from `seed`).
+    fn dark_tag_image(id: i32, module: usize, noise: f64, seed: u64) -> (usize, usize, Vec<u8>) {
+        let (w, h, x0, y0) = (120usize, 100usize, 37usize, 29usize);
+        let bits = tag36h11_modules(id);
+        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xD1B5_4A32_D192_ED03;
+        let mut uniform = move || {
+            // SplitMix64.
+            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut pixels = Vec::with_capacity(w * h);
+        for y in 0..h {
+            for x in 0..w {
+                let (mx, my) = (x.wrapping_sub(x0) / module, y.wrapping_sub(y0) / module);
+                let level = if x >= x0 && y >= y0 && mx < 10 && my < 10 {
+                    if bits[my * 10 + mx] > 127 {
+                        34.0
+                    } else {
+                        12.0
+                    }
+                } else {
+                    30.0
+                };
+                // Box-Muller.
+                let (u1, u2) = (uniform().max(1e-12), uniform());
+                let z = (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos();
+                pixels.push((level + noise * z).round().clamp(0.0, 255.0) as u8);
+            }
+        }
+        (w, h, pixels)
+    }
+
+    #[test]
+    fn low_light_pass_finds_dark_noisy_tags() {
+        let plain = DetectorConfig {
+            low_light_sigma: 0.0,
+            ..DetectorConfig::default()
+        };
+        let (mut without, mut with) = (
+            TagDetector::new(plain).expect("detector"),
+            TagDetector::new(DetectorConfig::default()).expect("detector"),
+        );
+        let (mut found_without, mut found_with) = (0, 0);
+        for seed in 0..10 {
+            let (w, h, px) = dark_tag_image(7, 3, 7.0, seed);
+            let a = without.detect_gray(w, h, &px).expect("detect");
+            let b = with.detect_gray(w, h, &px).expect("detect");
+            found_without += a.iter().filter(|d| d.id == 7).count();
+            found_with += b.iter().filter(|d| d.id == 7).count();
+            assert!(b.iter().all(|d| d.id == 7), "{b:?}");
+            // The tag spans 37..67 x 29..59 px: centre (52, 44) in COLMAP pixels.
+            for d in &b {
+                let off = (d.center[0] - 52.0).hypot(d.center[1] - 44.0);
+                assert!(
+                    off < 1.0,
+                    "seed {seed}: centre {:?} is {off:.2} px off",
+                    d.center
+                );
+            }
+        }
+        // Measured: 3 and 10 of 10.
+        assert_eq!(found_with, 10, "low-light pass");
+        assert!(found_without <= 5, "plain pass found {found_without} of 10");
+    }
+
+    #[test]
+    fn contrast_is_stretched_between_percentiles() {
+        let dark: Vec<u8> = (0..1000).map(|i| 10 + (i % 41) as u8).collect();
+        let out = normalise_contrast(&dark);
+        assert_eq!(out.iter().min(), Some(&0));
+        assert_eq!(out.iter().max(), Some(&255));
+        // Levels 10..=50: the first 41 pixels are one of each, in order; the map keeps order.
+        assert!(
+            out[..41].windows(2).all(|p| p[0] <= p[1]),
+            "{:?}",
+            &out[..41]
+        );
+        assert_eq!(normalise_contrast(&[7u8; 50]), vec![7u8; 50]);
+        let bad = DetectorConfig {
+            low_light_sigma: f32::NAN,
+            ..DetectorConfig::default()
+        };
+        assert!(bad.validate().is_err());
+    }
 
     #[test]
     fn family_names_parse() {
