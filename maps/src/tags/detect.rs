@@ -17,8 +17,8 @@
 //! Low-light pass (`low_light_sigma`, default 0.8): every image is searched a second time as a
 //! contrast-normalised copy ([`normalise_contrast`]: the 1st..99th percentile grey levels
 //! stretched onto 0..255) with that quad blur; its detections of ids the first pass missed are
-//! added. Dark, noisy frames (night: tags at 15-30 grey levels of contrast under a noise of
-//! 7-10 levels) defeat the plain pass: unblurred, the noise breaks the black square's outline
+//! added. Dark, noisy frames (night: tags at a median 22 grey levels of contrast under a noise
+//! of 6-11 levels) defeat the plain pass: unblurred, the noise breaks the black square's outline
 //! into many components, and blurred but not stretched, the dark tiles fall under the
 //! library's `min_white_black_diff` (5 levels) and are marked "unknown". Sharp, bright images
 //! lose nothing (the first pass is unchanged and keeps its detections).
