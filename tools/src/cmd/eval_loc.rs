@@ -102,32 +102,34 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     };
     let errors = pose_errors(&results, &truth, align.as_ref());
     let report = recall(errors, n);
+    let unitless = args.colmap.is_some() && !map.as_ref().is_some_and(|m| m.meta().scale_known);
+    let unit = if unitless { "units" } else { "m" };
     println!(
-        "{}: {} of {} queries localized; median error {:.3} m, {:.2} deg",
+        "{}: {} of {} queries localized; median error {:.3} {unit}, {:.2} deg",
         args.results.display(),
         report.localized,
         report.queries,
         report.median_position_m,
         report.median_rotation_deg
     );
-    if args.colmap.is_some() && !map.as_ref().is_some_and(|m| m.meta().scale_known) {
+    if unitless {
         println!(
             "  errors in the COLMAP model's units, not metres (no map with a metric scale given); \
              the recall thresholds below are in those units too"
         );
     }
     for (m, d, f) in &report.recall {
-        println!("  recall ({m} m, {d} deg): {:.1} %", 100.0 * f);
+        println!("  recall ({m} {unit}, {d} deg): {:.1} %", 100.0 * f);
     }
     println!(
-        "  wrong place (> {WRONG_PLACE_M} m): {} ({:.1} % of queries)",
+        "  wrong place (> {WRONG_PLACE_M} {unit}): {} ({:.1} % of queries)",
         report.wrong_place,
         100.0 * report.wrong_place as f64 / report.queries.max(1) as f64
     );
     if args.per_query {
         for e in &report.errors {
             println!(
-                "  {} {:.3} m {:.2} deg",
+                "  {} {:.3} {unit} {:.2} deg",
                 e.name, e.position_m, e.rotation_deg
             );
         }
