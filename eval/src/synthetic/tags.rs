@@ -26,51 +26,8 @@ pub const TAG36H11_TOTAL_MODULES: f64 = 10.0;
 /// Modules across the black square of a tag36h11 (what "tag size" measures).
 pub const TAG36H11_BORDER_MODULES: f64 = 8.0;
 
-/// The tag36h11 bitmap of tag `id` as the AprilTag library draws it (row 0 at the top;
-/// 0 black, 255 white), or `None` for an id outside the family.
-pub fn tag36h11_bitmap(id: u32) -> Option<(usize, Vec<u8>)> {
-    extern "C" {
-        // Declared in the bundled apriltag.h and compiled into apriltag-sys's static library,
-        // but missing from its pre-generated bindings.
-        fn apriltag_to_image(
-            fam: *mut apriltag_sys::apriltag_family_t,
-            idx: std::os::raw::c_int,
-        ) -> *mut apriltag_sys::image_u8_t;
-    }
-    // SAFETY: tag36h11_create returns a valid, owned family; `id` is checked against its code
-    // count before apriltag_to_image (which asserts it); the returned image is read within its
-    // width/height/stride and freed with image_u8_destroy, the family with tag36h11_destroy.
-    unsafe {
-        let fam = apriltag_sys::tag36h11_create();
-        if fam.is_null() {
-            return None;
-        }
-        let result = if id < (*fam).ncodes {
-            let im = apriltag_to_image(fam, id as std::os::raw::c_int);
-            if im.is_null() {
-                None
-            } else {
-                let (w, h, stride) = (
-                    (*im).width as usize,
-                    (*im).height as usize,
-                    (*im).stride as usize,
-                );
-                let mut pixels = Vec::with_capacity(w * h);
-                for y in 0..h {
-                    for x in 0..w {
-                        pixels.push(*(*im).buf.add(y * stride + x));
-                    }
-                }
-                apriltag_sys::image_u8_destroy(im);
-                (w == h).then_some((w, pixels))
-            }
-        } else {
-            None
-        };
-        apriltag_sys::tag36h11_destroy(fam);
-        result
-    }
-}
+/// The tag36h11 bitmap (the detector crate's, so the rendered tags are the ones it reads).
+pub use reloc_pdr_maps::tags::tag36h11_bitmap;
 
 /// The bitmap of tag `id` as a stretched, nearest-sampled texture (printed black and white
 /// paper: albedo 0.05 and 0.9).
@@ -232,17 +189,6 @@ pub fn read_tags_csv(path: &Path) -> Result<Vec<PlacedTag>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn bitmap_has_white_border_and_black_ring() {
-        let (n, px) = tag36h11_bitmap(0).expect("tag 0");
-        assert_eq!(n, 10);
-        assert!(px[0..10].iter().all(|&p| p == 255), "top white border");
-        assert!(px[10 + 1..10 + 9].iter().all(|&p| p == 0), "black ring");
-        let (_, other) = tag36h11_bitmap(1).expect("tag 1");
-        assert_ne!(px, other);
-        assert!(tag36h11_bitmap(100_000).is_none());
-    }
 
     #[test]
     fn corners_are_in_detector_order_and_round_trip() {

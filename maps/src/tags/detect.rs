@@ -201,17 +201,7 @@ fn decode_jpeg_apriltag(path: &Path) -> Result<(usize, usize, Vec<u8>)> {
         if im.is_null() {
             return Err(bad("AprilTag JPEG decoder produced no image".into()));
         }
-        let (w, h, stride) = (
-            (*im).width as usize,
-            (*im).height as usize,
-            (*im).stride as usize,
-        );
-        let mut pixels = Vec::with_capacity(w * h);
-        for y in 0..h {
-            pixels.extend_from_slice(std::slice::from_raw_parts((*im).buf.add(y * stride), w));
-        }
-        apriltag_sys::image_u8_destroy(im);
-        Ok((w, h, pixels))
+        Ok(take_image_u8(im))
     }
 }
 
@@ -502,47 +492,81 @@ pub fn detect_files<P: AsRef<Path> + Sync>(
         .collect()
 }
 
+/// Copies an AprilTag `image_u8` into `(width, height, row-major pixels)` and frees it.
+///
+/// # Safety
+/// `im` must be a valid, non-null image owned by the caller; it is freed here.
+unsafe fn take_image_u8(im: *mut apriltag_sys::image_u8_t) -> (usize, usize, Vec<u8>) {
+    let (w, h, stride) = (
+        (*im).width as usize,
+        (*im).height as usize,
+        (*im).stride as usize,
+    );
+    let mut pixels = Vec::with_capacity(w * h);
+    for y in 0..h {
+        pixels.extend_from_slice(std::slice::from_raw_parts((*im).buf.add(y * stride), w));
+    }
+    apriltag_sys::image_u8_destroy(im);
+    (w, h, pixels)
+}
+
+/// The tag36h11 bitmap of tag `id` as the AprilTag library draws it (`n` x `n` modules with the
+/// white border, row 0 at the top; 0 black, 255 white), or `None` for an id outside the family.
+pub fn tag36h11_bitmap(id: u32) -> Option<(usize, Vec<u8>)> {
+    extern "C" {
+        // Declared in the bundled apriltag.h and compiled into apriltag-sys's static library,
+        // but missing from its pre-generated bindings.
+        fn apriltag_to_image(
+            fam: *mut apriltag_sys::apriltag_family_t,
+            idx: std::os::raw::c_int,
+        ) -> *mut apriltag_sys::image_u8_t;
+    }
+    // SAFETY: tag36h11_create returns a valid, owned family; `id` is checked against its code
+    // count before apriltag_to_image (which asserts it); the returned image is copied and freed
+    // by take_image_u8, the family with tag36h11_destroy.
+    unsafe {
+        let fam = apriltag_sys::tag36h11_create();
+        if fam.is_null() {
+            return None;
+        }
+        let result = if id < (*fam).ncodes {
+            let im = apriltag_to_image(fam, id as std::os::raw::c_int);
+            if im.is_null() {
+                None
+            } else {
+                let (w, h, pixels) = take_image_u8(im);
+                (w == h).then_some((w, pixels))
+            }
+        } else {
+            None
+        };
+        apriltag_sys::tag36h11_destroy(fam);
+        result
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// tag36h11 `id` as the AprilTag library draws it (10 x 10 modules, white border; 0 black,
-    /// 255 white), row-major.
-    fn tag36h11_modules(id: i32) -> Vec<u8> {
-        extern "C" {
-            // In the bundled apriltag.h and apriltag-sys's static library, not its bindings.
-            fn apriltag_to_image(
-                fam: *mut apriltag_sys::apriltag_family_t,
-                idx: std::os::raw::c_int,
-            ) -> *mut apriltag_sys::image_u8_t;
-        }
-        // SAFETY: a valid family and an id below its code count; the image is read within
-        // its width/height/stride, then both are freed once.
-        unsafe {
-            let fam = apriltag_sys::tag36h11_create();
-            let im = apriltag_to_image(fam, id);
-            let (w, h, stride) = (
-                (*im).width as usize,
-                (*im).height as usize,
-                (*im).stride as usize,
-            );
-            let mut out = Vec::with_capacity(w * h);
-            for y in 0..h {
-                out.extend_from_slice(std::slice::from_raw_parts((*im).buf.add(y * stride), w));
-            }
-            apriltag_sys::image_u8_destroy(im);
-            apriltag_sys::tag36h11_destroy(fam);
-            assert_eq!((w, h), (10, 10));
-            out
-        }
+    #[test]
+    fn bitmap_has_white_border_and_black_ring() {
+        let (n, px) = tag36h11_bitmap(0).expect("tag 0");
+        assert_eq!(n, 10);
+        assert!(px[0..10].iter().all(|&p| p == 255), "top white border");
+        assert!(px[10 + 1..10 + 9].iter().all(|&p| p == 0), "black ring");
+        let (_, other) = tag36h11_bitmap(1).expect("tag 1");
+        assert_ne!(px, other);
+        assert!(tag36h11_bitmap(100_000).is_none());
     }
 
     /// A night frame in miniature: tag `id` of `module` px per module at (`x0`, `y0`) on a dark
     /// wall, black 12 and white 34 grey levels (the wall 30), Gaussian noise of `noise` levels
     /// (deterministic from `seed`).
-    fn dark_tag_image(id: i32, module: usize, noise: f64, seed: u64) -> (usize, usize, Vec<u8>) {
+    fn dark_tag_image(id: u32, module: usize, noise: f64, seed: u64) -> (usize, usize, Vec<u8>) {
         let (w, h, x0, y0) = (120usize, 100usize, 37usize, 29usize);
-        let bits = tag36h11_modules(id);
+        let (n, bits) = tag36h11_bitmap(id).expect("a tag36h11 id");
+        assert_eq!(n, 10);
         let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xD1B5_4A32_D192_ED03;
         let mut uniform = move || {
             // SplitMix64.

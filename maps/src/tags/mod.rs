@@ -22,8 +22,8 @@ use reloc_pdr_core::{Error, Result};
 use crate::colmap::{Camera, Reconstruction};
 
 pub use detect::{
-    detect_files, load_grey, normalise_contrast, DetectorConfig, GreyDecoder, TagDetection,
-    TagDetector, TagFamily,
+    detect_files, load_grey, normalise_contrast, tag36h11_bitmap, DetectorConfig, GreyDecoder,
+    TagDetection, TagDetector, TagFamily,
 };
 pub use frame::{
     estimate_gravity, estimate_scale, fit_world_from_model, gravity_error_deg, rotation_up_to_z,
