@@ -9,6 +9,8 @@
 # `matches_importer --match_type pairs`, instead of the exhaustive/sequential matcher; e.g. the
 # output of `reloc-pdr pairs --top 50`.
 #
+# When the mapper splits the images into models that share images, they are merged
+# (model_merger + bundle_adjuster) into OUT/sparse/merged/.
 # Writes OUT/database.db, OUT/sparse/<k>/ (COLMAP's binary models) and OUT/model/
 # {cameras,images,points3D}.txt: the text export of the largest model (most registered
 # images). Environment (optional):
@@ -17,6 +19,7 @@
 #   THREADS=N                      default: all cores
 #   INIT_MIN_TRI_ANGLE=4, INIT_MIN_NUM_INLIERS=50   mapper initialisation (see below)
 #   MAPPER_TRIES=3                 mapping attempts while the largest model misses images
+#   MAPPING_ONLY=1                 reuse OUT/database.db (features and matches) and map again
 # Headless: runs with QT_QPA_PLATFORM=offscreen.
 set -euo pipefail
 
@@ -103,7 +106,14 @@ fi
 
 mkdir -p "$OUT"
 DB="$OUT/database.db"
-rm -f "$DB"
+if [ "${MAPPING_ONLY:-0}" = 1 ]; then
+  if [ ! -f "$DB" ]; then
+    echo "error: MAPPING_ONLY=1 needs the database of an earlier run, $DB" >&2
+    exit 1
+  fi
+else
+  rm -f "$DB"
+fi
 log() { echo "[colmap_sfm] $*" >&2; }
 # Runs a COLMAP step with its output in OUT/<name>.log; on failure shows the log's tail.
 run() {
@@ -116,30 +126,34 @@ run() {
   fi
 }
 
-log "feature extraction ($N_IMAGES images, $CAMERA_MODEL)"
-run feature_extractor feature_extractor \
-  --database_path "$DB" --image_path "$IMAGES" \
-  --ImageReader.single_camera 1 --ImageReader.camera_model "$CAMERA_MODEL" \
-  --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads "$THREADS"
+if [ "${MAPPING_ONLY:-0}" = 1 ]; then
+  log "mapping only: reusing $DB"
+else
+  log "feature extraction ($N_IMAGES images, $CAMERA_MODEL)"
+  run feature_extractor feature_extractor \
+    --database_path "$DB" --image_path "$IMAGES" \
+    --ImageReader.single_camera 1 --ImageReader.camera_model "$CAMERA_MODEL" \
+    --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads "$THREADS"
 
-log "$MATCHER matching"
-case "$MATCHER" in
-  exhaustive)
-    run matcher exhaustive_matcher --database_path "$DB" \
-      --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" ;;
-  pairs)
-    N_PAIRS=$(grep -cv '^[[:space:]]*\(#\|$\)' "$PAIRS" || true)
-    log "$N_PAIRS pairs from $PAIRS"
-    run matcher matches_importer --database_path "$DB" \
-      --match_list_path "$PAIRS" --match_type pairs \
-      --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" ;;
-  sequential)
-    run matcher sequential_matcher --database_path "$DB" --SequentialMatching.overlap 15 \
-      --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" ;;
-  *)
-    echo "error: MATCHER must be exhaustive or sequential (or use --pairs), got $MATCHER" >&2
-    exit 1 ;;
-esac
+  log "$MATCHER matching"
+  case "$MATCHER" in
+    exhaustive)
+      run matcher exhaustive_matcher --database_path "$DB" \
+        --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" ;;
+    pairs)
+      N_PAIRS=$(grep -cv '^[[:space:]]*\(#\|$\)' "$PAIRS" || true)
+      log "$N_PAIRS pairs from $PAIRS"
+      run matcher matches_importer --database_path "$DB" \
+        --match_list_path "$PAIRS" --match_type pairs \
+        --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" ;;
+    sequential)
+      run matcher sequential_matcher --database_path "$DB" --SequentialMatching.overlap 15 \
+        --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" ;;
+    *)
+      echo "error: MATCHER must be exhaustive or sequential (or use --pairs), got $MATCHER" >&2
+      exit 1 ;;
+  esac
+fi
 
 # Initialisation relaxed for walking captures (forward motion, small baselines between
 # neighbouring frames, weak texture): COLMAP's defaults are 16 degrees and 100 inliers.
@@ -176,6 +190,49 @@ largest_model() {
   echo "$best_n $best"
 }
 
+# Images registered in one model only, counted (model folder in $1).
+model_images() {
+  local tmp n
+  tmp=$(mktemp -d)
+  colmap model_converter --input_path "$1" --output_path "$tmp" --output_type TXT >/dev/null 2>&1
+  n=$(sed -n 's/^# Number of images: \([0-9]*\).*/\1/p' "$tmp/images.txt" 2>/dev/null)
+  rm -rf "$tmp"
+  echo "${n:-0}"
+}
+# When the mapper split the images into several models that share images (a new model may
+# re-register images of an earlier one), merges them into the largest with COLMAP's
+# model_merger (a similarity from the shared images), then bundle-adjusts the result, written
+# as the model folder $1/merged.
+merge_models() {
+  local dir=$1 m n cur="" tmp merged=0 order=()
+  for m in "$dir"/*/; do
+    [ -d "$m" ] || continue
+    order+=("$(model_images "$m") $m")
+  done
+  [ ${#order[@]} -ge 2 ] || return 0
+  mapfile -t order < <(printf '%s\n' "${order[@]}" | sort -rn)
+  cur=${order[0]#* }
+  for entry in "${order[@]:1}"; do
+    m=${entry#* }
+    tmp=$(mktemp -d)
+    if colmap model_merger --input_path1 "$cur" --input_path2 "$m" --output_path "$tmp" \
+      >>"$OUT/model_merger.log" 2>&1; then
+      [ "$merged" = 1 ] && rm -rf "$cur"
+      cur=$tmp
+      merged=1
+    else
+      rm -rf "$tmp"
+    fi
+  done
+  [ "$merged" = 1 ] || return 0
+  run bundle_adjuster bundle_adjuster --input_path "$cur" --output_path "$cur" \
+    --BundleAdjustment.max_num_iterations 50
+  mkdir -p "$dir/merged"
+  mv "$cur"/* "$dir/merged/"
+  rm -rf "$cur"
+  log "merged the split models into one of $(model_images "$dir/merged") images"
+}
+
 # COLMAP's mapper is not deterministic (RANSAC seeds, multi-threaded bundle adjustment): on a
 # walk it now and then loses the thread and splits the images into several models. When the
 # largest model misses images, mapping (a small part of the run: matching dominates) is tried
@@ -188,6 +245,7 @@ for try in $(seq 1 "$TRIES"); do
   log "mapping (attempt $try of at most $TRIES)"
   mkdir -p "$OUT/sparse.try"
   map_once "$OUT/sparse.try"
+  merge_models "$OUT/sparse.try"
   read -r n model < <(largest_model "$OUT/sparse.try" "$OUT/model.try")
   log "attempt $try: largest model has $n of $N_IMAGES images"
   if [ "$n" -gt "$best_n" ]; then
