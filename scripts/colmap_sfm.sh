@@ -18,7 +18,7 @@
 #   CAMERA_MODEL=SIMPLE_RADIAL     COLMAP camera model; one camera is shared by all images
 #   THREADS=N                      default: all cores
 #   INIT_MIN_TRI_ANGLE=4, INIT_MIN_NUM_INLIERS=50   mapper initialisation (see below)
-#   MAPPER_TRIES=3                 mapping attempts while the largest model misses images
+#   MAPPER_TRIES=3                 matching + mapping attempts while the largest model misses images
 #   MAPPING_ONLY=1                 reuse OUT/database.db (features and matches) and map again
 # Headless: runs with QT_QPA_PLATFORM=offscreen.
 set -euo pipefail
@@ -126,15 +126,8 @@ run() {
   fi
 }
 
-if [ "${MAPPING_ONLY:-0}" = 1 ]; then
-  log "mapping only: reusing $DB"
-else
-  log "feature extraction ($N_IMAGES images, $CAMERA_MODEL)"
-  run feature_extractor feature_extractor \
-    --database_path "$DB" --image_path "$IMAGES" \
-    --ImageReader.single_camera 1 --ImageReader.camera_model "$CAMERA_MODEL" \
-    --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads "$THREADS"
-
+# Matches the images (the chosen matcher) into the database.
+match_images() {
   log "$MATCHER matching"
   case "$MATCHER" in
     exhaustive)
@@ -153,6 +146,18 @@ else
       echo "error: MATCHER must be exhaustive or sequential (or use --pairs), got $MATCHER" >&2
       exit 1 ;;
   esac
+}
+
+if [ "${MAPPING_ONLY:-0}" = 1 ]; then
+  log "mapping only: reusing $DB"
+else
+  log "feature extraction ($N_IMAGES images, $CAMERA_MODEL)"
+  run feature_extractor feature_extractor \
+    --database_path "$DB" --image_path "$IMAGES" \
+    --ImageReader.single_camera 1 --ImageReader.camera_model "$CAMERA_MODEL" \
+    --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads "$THREADS"
+
+  match_images
 fi
 
 # Initialisation relaxed for walking captures (forward motion, small baselines between
@@ -233,15 +238,22 @@ merge_models() {
   log "merged the split models into one of $(model_images "$dir/merged") images"
 }
 
-# COLMAP's mapper is not deterministic (RANSAC seeds, multi-threaded bundle adjustment): on a
-# walk it now and then loses the thread and splits the images into several models. When the
-# largest model misses images, mapping (a small part of the run: matching dominates) is tried
-# again, up to MAPPER_TRIES times, and the attempt with the largest model is kept.
+# COLMAP is not deterministic (the matcher's two-view RANSAC on several threads): on a walk
+# the mapper now and then loses the thread and splits the images into several models, and a
+# split database splits the same way on every mapper run. Models that share images are merged;
+# when the largest model still misses images, the matches are made again and mapped again, up
+# to MAPPER_TRIES attempts in all, and the attempt with the largest model is kept.
 rm -rf "$OUT/sparse" "$OUT/model" "$OUT"/sparse.try "$OUT"/model.try
 mkdir -p "$OUT/sparse"
 best_n=0
 best=""
 for try in $(seq 1 "$TRIES"); do
+  if [ "$try" -gt 1 ]; then
+    # The same matches split the same way again: match anew (two-view RANSAC draws differ).
+    log "matching again (attempt $try of at most $TRIES)"
+    run database_cleaner database_cleaner --type matches --database_path "$DB"
+    match_images
+  fi
   log "mapping (attempt $try of at most $TRIES)"
   mkdir -p "$OUT/sparse.try"
   map_once "$OUT/sparse.try"
