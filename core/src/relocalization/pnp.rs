@@ -86,6 +86,23 @@ fn ransac_subset(similarity: Option<&[f32]>, n: usize, config: &PnpConfig) -> Ve
     }
 }
 
+/// The correspondences `indices` as OpenCV's object and image points.
+fn cv_points(
+    world: &[Point3<f64>],
+    image: &[[f64; 2]],
+    indices: &[usize],
+) -> (Vector<Point3d>, Vector<Point2d>) {
+    let obj = indices
+        .iter()
+        .map(|&i| Point3d::new(world[i].x, world[i].y, world[i].z))
+        .collect();
+    let img = indices
+        .iter()
+        .map(|&i| Point2d::new(image[i][0], image[i][1]))
+        .collect();
+    (obj, img)
+}
+
 fn pose_of(rvec: &Mat, tvec: &Mat) -> Result<Option<Isometry3<f64>>> {
     let r = vec3(rvec)?;
     let t = vec3(tvec)?;
@@ -122,14 +139,7 @@ pub fn solve_pnp(
         return Ok(None);
     }
     let subset = ransac_subset(similarity, world.len(), config);
-    let obj: Vector<Point3d> = subset
-        .iter()
-        .map(|&i| Point3d::new(world[i].x, world[i].y, world[i].z))
-        .collect();
-    let img: Vector<Point2d> = subset
-        .iter()
-        .map(|&i| Point2d::new(image[i][0], image[i][1]))
-        .collect();
+    let (obj, img) = cv_points(world, image, &subset);
     let (k, d) = camera_mats(camera)?;
     let mut rvec = Mat::default();
     let mut tvec = Mat::default();
@@ -160,14 +170,7 @@ pub fn solve_pnp(
     if support.len() < 4 {
         return Ok(None);
     }
-    let sub_obj: Vector<Point3d> = support
-        .iter()
-        .map(|&i| Point3d::new(world[i].x, world[i].y, world[i].z))
-        .collect();
-    let sub_img: Vector<Point2d> = support
-        .iter()
-        .map(|&i| Point2d::new(image[i][0], image[i][1]))
-        .collect();
+    let (sub_obj, sub_img) = cv_points(world, image, &support);
     let criteria = TermCriteria::new(
         opencv::core::TermCriteria_COUNT + opencv::core::TermCriteria_EPS,
         20,
