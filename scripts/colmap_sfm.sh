@@ -104,16 +104,13 @@ if [ -z "${MATCHER:-}" ]; then
   if [ "$N_IMAGES" -le 150 ]; then MATCHER=exhaustive; else MATCHER=sequential; fi
 fi
 
-mkdir -p "$OUT"
 DB="$OUT/database.db"
-if [ "${MAPPING_ONLY:-0}" = 1 ]; then
-  if [ ! -f "$DB" ]; then
-    echo "error: MAPPING_ONLY=1 needs the database of an earlier run, $DB" >&2
-    exit 1
-  fi
-else
-  rm -f "$DB"
+if [ "${MAPPING_ONLY:-0}" = 1 ] && [ ! -f "$DB" ]; then
+  echo "error: MAPPING_ONLY=1 needs the database of an earlier run, $DB" >&2
+  exit 1
 fi
+mkdir -p "$OUT"
+[ "${MAPPING_ONLY:-0}" = 1 ] || rm -f "$DB"
 log() { echo "[colmap_sfm] $*" >&2; }
 # Runs a COLMAP step with its output in OUT/<name>.log; on failure shows the log's tail.
 run() {
