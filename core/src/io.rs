@@ -64,6 +64,19 @@ pub fn open(path: &Path) -> Result<File> {
 /// [`Error::Io`] when the file cannot be opened, [`Error::Parse`] on line 1 for a header that
 /// differs from `expected`.
 pub fn csv_with_header(path: &Path, expected: &[&str]) -> Result<csv::Reader<File>> {
+    csv_with_header_prefix(path, expected, expected.len()).map(|(r, _)| r)
+}
+
+/// Like [`csv_with_header`] for a layout whose trailing columns are optional: the header must
+/// be the first `n` names of `expected` for some `n >= required`; returns the reader and `n`.
+///
+/// # Errors
+/// As [`csv_with_header`].
+pub fn csv_with_header_prefix(
+    path: &Path,
+    expected: &[&str],
+    required: usize,
+) -> Result<(csv::Reader<File>, usize)> {
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(true)
@@ -72,19 +85,25 @@ pub fn csv_with_header(path: &Path, expected: &[&str]) -> Result<csv::Reader<Fil
         .headers()
         .map_err(|e| Error::parse(path, 1, "header", e.to_string()))?;
     let names: Vec<&str> = header.iter().map(str::trim).collect();
-    if names != expected {
+    let n = names.len();
+    if n < required || n > expected.len() || names != expected[..n] {
+        let optional = if required < expected.len() {
+            format!(" (the last {} optional)", expected.len() - required)
+        } else {
+            String::new()
+        };
         return Err(Error::parse(
             path,
             1,
             "header",
             format!(
-                "expected `{}`, got `{}`",
+                "expected `{}`{optional}, got `{}`",
                 expected.join(","),
                 names.join(",")
             ),
         ));
     }
-    Ok(rdr)
+    Ok((rdr, n))
 }
 
 /// Parses one numeric field, rejecting NaN and infinities, with an error naming file, line and

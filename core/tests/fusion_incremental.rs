@@ -143,7 +143,7 @@ fn heading_smoother(outliers: f64, seed: u64) -> (HeadingSmoother, SyntheticStre
     let theta = yaw0 - stream.steps[0].heading;
     let mut s = HeadingSmoother::new(cfg.smoother).unwrap();
     s.push_first(heading_state(first.x, first.y)).unwrap();
-    let sigma = cfg.fix_sigma(first.inliers);
+    let sigma = cfg.fix_position_sigma(&first);
     s.add_unary(
         0,
         HeadingUnary::Position(PositionFix {
@@ -195,7 +195,7 @@ fn heading_smoother(outliers: f64, seed: u64) -> (HeadingSmoother, SyntheticStre
         .unwrap();
         if j % fix_every == 0 {
             let f = stream.fixes[j / fix_every];
-            let sigma = cfg.fix_sigma(f.inliers);
+            let sigma = cfg.fix_position_sigma(&f);
             s.add_unary(
                 j,
                 HeadingUnary::Position(PositionFix {

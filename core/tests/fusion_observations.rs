@@ -65,6 +65,58 @@ fn malformed_rows_are_errors_naming_line_and_field() {
 }
 
 #[test]
+fn the_optional_sigma_column_is_read_written_and_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("obs.csv");
+    std::fs::write(
+        &p,
+        format!("{HEADER},sigma_m\n1.0,2,3,0,{LEVEL_X},100,0.012\n2.0,2,3,0,{LEVEL_X},90,\n"),
+    )
+    .unwrap();
+    let obs = read_observations(&p).unwrap();
+    assert_eq!(obs.fixes[0].position_sigma_m, Some(0.012));
+    assert_eq!(obs.fixes[1].position_sigma_m, None);
+    let q = dir.path().join("back.csv");
+    write_observations(&q, &obs.fixes).unwrap();
+    let back = read_observations(&q).unwrap();
+    assert_eq!(back.fixes, obs.fixes);
+    // Without the column (the older layout) there is no sigma.
+    let old = write(dir.path(), &format!("1.0,2,3,0,{LEVEL_X},100\n"));
+    assert_eq!(
+        read_observations(&old).unwrap().fixes[0].position_sigma_m,
+        None
+    );
+    for (bad, why) in [
+        ("-0.1", "negative"),
+        ("abc", "text"),
+        ("0", "zero"),
+        ("NaN", "NaN"),
+    ] {
+        std::fs::write(
+            &p,
+            format!("{HEADER},sigma_m\n1.0,2,3,0,{LEVEL_X},100,{bad}\n"),
+        )
+        .unwrap();
+        match read_observations(&p).unwrap_err() {
+            Error::Parse { line, field, .. } => {
+                assert_eq!((line, field.as_str()), (2, "sigma_m"), "{why}")
+            }
+            other => panic!("{why}: expected a parse error, got {other}"),
+        }
+    }
+    // A row without the sigma field in a file that has the column.
+    std::fs::write(&p, format!("{HEADER},sigma_m\n1.0,2,3,0,{LEVEL_X},100\n")).unwrap();
+    assert!(matches!(
+        read_observations(&p).unwrap_err(),
+        Error::Parse { line: 2, .. }
+    ));
+    // An unknown extra column is a header error.
+    std::fs::write(&p, format!("{HEADER},sigma_m,extra\n")).unwrap();
+    let e = read_observations(&p).unwrap_err().to_string();
+    assert!(e.contains(":1:") && e.contains("optional"), "{e}");
+}
+
+#[test]
 fn nan_and_non_unit_quaternions_are_dropped_and_counted() {
     let dir = tempfile::tempdir().unwrap();
     let p = write(
@@ -114,6 +166,7 @@ fn fix(t: f64, x: f64, inliers: u32) -> Fix {
         y: 0.0,
         camera_yaw: Some(0.0),
         inliers,
+        position_sigma_m: None,
     }
 }
 

@@ -270,6 +270,7 @@ fn real_walks_fused_with_even_markers_evaluated_at_odd_markers() {
                     y: m.y,
                     camera_yaw: Some((m.y - prev.1).atan2(m.x - prev.0)),
                     inliers: 100,
+                    position_sigma_m: None,
                 });
                 prev = (m.x, m.y);
             } else {

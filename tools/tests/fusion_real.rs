@@ -62,6 +62,7 @@ fn fixes(w: &Walk, keep: impl Fn(usize) -> bool) -> Vec<Fix> {
                     y,
                     camera_yaw: Some((y - prev.1).atan2(x - prev.0)),
                     inliers: 100,
+                    position_sigma_m: None,
                 });
             }
             prev = (x, y);
@@ -216,6 +217,7 @@ fn figure3_outage_of_half_the_walk_then_reacquisition_and_no_jump_to_a_twin_plac
                 y: m.3,
                 camera_yaw: None,
                 inliers: 100,
+                position_sigma_m: None,
             });
         }
         twin.sort_by(|p, q| p.t.total_cmp(&q.t));

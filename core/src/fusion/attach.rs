@@ -156,6 +156,7 @@ mod tests {
             y: 0.0,
             camera_yaw: Some(0.0),
             inliers,
+            position_sigma_m: None,
         }
     }
 

@@ -1,9 +1,16 @@
 //! Tunables of the fusion (the `[fusion]` section of the TOML config).
 //!
 //! Noise laws (documented here once, used by every method):
-//! - ReLoc fix position sigma: `sigma(n) = fix_sigma_m * sqrt(fix_reference_inliers / n)` for a
-//!   fix with `n` PnP inliers (information grows linearly with the inlier count), the same in map
-//!   x and y. The walking-direction sigma of a fix follows the same law from `yaw_sigma_rad`.
+//! - ReLoc fix position sigma, the same in map x and y: for a fix that carries the PnP
+//!   geometry's own sigma `s` (`Fix::position_sigma_m`, from `relocalization::uncertainty`),
+//!   `sigma = hypot(geometry_sigma_scale * s, map_sigma_m)`: the first-order covariance only
+//!   holds the pixel noise, so it is inflated for the errors of the map's points that project
+//!   the same way, and a floor stands for what all fixes of a map share (its triangulation and
+//!   scale). A fix without it (synthetic streams, fixes from markers, older observation files)
+//!   follows the inlier law `sigma(n) = fix_sigma_m * sqrt(fix_reference_inliers / n)` for `n`
+//!   PnP inliers (information growing linearly with the inlier count). The walking-direction
+//!   sigma of every fix follows the inlier law from `yaw_sigma_rad`: it is dominated by how the
+//!   phone is held, not by PnP.
 //! - PDR step: along-track and cross-track sigmas per step, rotated by the step's map heading
 //!   `phi`. The paper model uses the map-frame diagonal of that covariance,
 //!   `sx^2 = sa^2 cos^2 phi + sc^2 sin^2 phi`, `sy^2 = sa^2 sin^2 phi + sc^2 cos^2 phi`, so that
@@ -15,6 +22,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::observations::Fix;
 use super::robust::{Kernel, KernelKind, TUKEY_DEFAULT_C};
 use super::smoother::SmootherConfig;
 use crate::{Error, Result};
@@ -52,6 +60,13 @@ pub struct FusionConfig {
     pub fix_sigma_m: f64,
     /// Inlier count at which a fix has `fix_sigma_m` / `yaw_sigma_rad`.
     pub fix_reference_inliers: f64,
+    /// Use a fix's own PnP sigma when it has one (false: the inlier law for every fix).
+    pub use_fix_geometry: bool,
+    /// Factor on a fix's PnP sigma (the map points' errors it does not hold).
+    pub geometry_sigma_scale: f64,
+    /// Floor of the position sigma of a fix with a PnP sigma: what all fixes of one map share,
+    /// metres.
+    pub map_sigma_m: f64,
     /// Robust kernel on ReLoc factors (`none|tukey|huber|cauchy`).
     pub kernel: KernelKind,
     /// Kernel constant on the whitened residual (GTSAM's Tukey default 4.685).
@@ -140,6 +155,9 @@ impl Default for FusionConfig {
             min_inliers: 25,
             fix_sigma_m: 0.5,
             fix_reference_inliers: 100.0,
+            use_fix_geometry: true,
+            geometry_sigma_scale: GEOMETRY_SIGMA_SCALE,
+            map_sigma_m: MAP_SIGMA_M,
             kernel: KernelKind::Tukey,
             kernel_c: TUKEY_DEFAULT_C,
             max_fix_interval_s: 1.0,
@@ -181,6 +199,8 @@ impl FusionConfig {
         let positive = [
             ("fix_sigma_m", self.fix_sigma_m),
             ("fix_reference_inliers", self.fix_reference_inliers),
+            ("geometry_sigma_scale", self.geometry_sigma_scale),
+            ("map_sigma_m", self.map_sigma_m),
             ("max_fix_interval_s", self.max_fix_interval_s),
             ("pdr_sigma_along_m", self.pdr_sigma_along_m),
             ("pdr_sigma_cross_m", self.pdr_sigma_cross_m),
@@ -256,9 +276,20 @@ impl FusionConfig {
         (self.fix_reference_inliers / f64::from(inliers.max(1))).sqrt()
     }
 
-    /// Position sigma of a fix, metres.
+    /// Position sigma of a fix by the inlier law, metres.
     pub fn fix_sigma(&self, inliers: u32) -> f64 {
         self.fix_sigma_m * self.fix_sigma_scale(inliers)
+    }
+
+    /// Position sigma of `fix`, metres: from its PnP sigma when it has one (and
+    /// `use_fix_geometry`), else by the inlier law (see the module docs).
+    pub fn fix_position_sigma(&self, fix: &Fix) -> f64 {
+        match fix.position_sigma_m {
+            Some(s) if self.use_fix_geometry => {
+                (self.geometry_sigma_scale * s).hypot(self.map_sigma_m)
+            }
+            _ => self.fix_sigma(fix.inliers),
+        }
     }
 
     /// Walking-direction sigma of a fix, radians.
@@ -285,6 +316,15 @@ impl FusionConfig {
         ]
     }
 }
+
+/// Default [`FusionConfig::geometry_sigma_scale`]. With [`MAP_SIGMA_M`], the maximum-likelihood
+/// fit to the errors of corridor seed 1's every-14th query photo (59 correct fixes; a training
+/// figure): their errors are 5 to 10 times the first-order PnP sigma, which ranks them (Spearman
+/// 0.5) but leaves out the map's own errors.
+pub const GEOMETRY_SIGMA_SCALE: f64 = 5.0;
+
+/// Default [`FusionConfig::map_sigma_m`], metres (see [`GEOMETRY_SIGMA_SCALE`]).
+pub const MAP_SIGMA_M: f64 = 0.04;
 
 /// Name of the fusion table in the TOML config.
 pub const FUSION_SECTION: &str = "fusion";
@@ -336,6 +376,29 @@ mod tests {
         assert!((c.fix_sigma(25) - 1.0).abs() < 1e-12);
         assert!((c.dw_weight(100) - 0.5).abs() < 1e-12);
         assert!(c.dw_weight(400) > c.dw_weight(100));
+        // A fix with a PnP sigma: inflated, with the map's floor; without: the inlier law.
+        let mut fix = Fix {
+            t: 0.0,
+            x: 0.0,
+            y: 0.0,
+            camera_yaw: None,
+            inliers: 25,
+            position_sigma_m: Some(0.006),
+        };
+        let expected = (c.geometry_sigma_scale * 0.006).hypot(c.map_sigma_m);
+        assert!((c.fix_position_sigma(&fix) - expected).abs() < 1e-12);
+        let tiny = Fix {
+            position_sigma_m: Some(1e-6),
+            ..fix
+        };
+        assert!((c.fix_position_sigma(&tiny) - c.map_sigma_m).abs() < 1e-6);
+        let law_only = FusionConfig {
+            use_fix_geometry: false,
+            ..c
+        };
+        assert!((law_only.fix_position_sigma(&fix) - 1.0).abs() < 1e-12);
+        fix.position_sigma_m = None;
+        assert!((c.fix_position_sigma(&fix) - 1.0).abs() < 1e-12);
         let mut aniso = c;
         aniso.pdr_sigma_along_m = 0.2;
         aniso.pdr_sigma_cross_m = 0.05;

@@ -102,7 +102,7 @@ pub fn fit_frame(config: &FusionConfig, steps: &[Step], fixes: &[NodeFix]) -> Op
         .collect();
     let sigma: Vec<f64> = fixes
         .iter()
-        .map(|f| config.fix_sigma(f.fix.inliers))
+        .map(|f| config.fix_position_sigma(&f.fix))
         .collect();
     let mut candidates = Vec::new();
     let mut yaw_theta: Vec<Option<f64>> = Vec::with_capacity(fixes.len());
@@ -297,6 +297,7 @@ mod tests {
                         y: p[1],
                         camera_yaw: Some(s.heading + theta),
                         inliers: 100,
+                        position_sigma_m: None,
                     },
                 }
             })

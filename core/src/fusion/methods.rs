@@ -490,7 +490,7 @@ impl MethodRunner {
             };
             p_newest = Some(cov);
             let r = [f.fix.x - p[0], f.fix.y - p[1]];
-            let s2 = self.config.fix_sigma(f.fix.inliers).powi(2);
+            let s2 = self.config.fix_position_sigma(&f.fix).powi(2);
             if mahalanobis2(r, cov, s2) <= gate2 {
                 admitted.push(*f);
             } else {
@@ -543,8 +543,8 @@ impl MethodRunner {
                 let (fa, fb) = (&group[a].fix, &group[b].fix);
                 let d = (points[b][0] - points[a][0]).hypot(points[b][1] - points[a][1]);
                 let tol = self.config.gate_sigmas
-                    * (self.config.fix_sigma(fa.inliers).powi(2)
-                        + self.config.fix_sigma(fb.inliers).powi(2))
+                    * (self.config.fix_position_sigma(fa).powi(2)
+                        + self.config.fix_position_sigma(fb).powi(2))
                     .sqrt()
                     + self.config.consensus_drift_fraction * d;
                 let gap = (offsets[b][0] - offsets[a][0]).hypot(offsets[b][1] - offsets[a][1]);
@@ -559,7 +559,7 @@ impl MethodRunner {
         ];
         let s2 = group
             .iter()
-            .map(|f| self.config.fix_sigma(f.fix.inliers).powi(2))
+            .map(|f| self.config.fix_position_sigma(&f.fix).powi(2))
             .sum::<f64>()
             / (m * m) as f64;
         (mahalanobis2(mean, cov, s2) <= self.config.consensus_gate_sigmas.powi(2))
@@ -569,7 +569,7 @@ impl MethodRunner {
     /// Adds one fix as factors (or blends it, DW).
     fn add_fix(&mut self, node: usize, fix: &Fix) -> Result<()> {
         let theta = self.theta();
-        let sigma = self.config.fix_sigma(fix.inliers);
+        let sigma = self.config.fix_position_sigma(fix);
         let position = PositionFix {
             z: [fix.x, fix.y],
             sigma: [sigma, sigma],

@@ -1,9 +1,12 @@
 //! Relocalization fixes: the observations CSV (`OBS.csv`) and the fix type fusion consumes.
 //!
-//! Format: header `t,x,y,z,qw,qx,qy,qz,inliers`; one row per relocalized photo: time `t`
+//! Format: header `t,x,y,z,qw,qx,qy,qz,inliers,sigma_m`; one row per relocalized photo: time `t`
 //! (seconds, IMU clock, non-decreasing), the camera pose in the map frame as world-from-camera
 //! (`x,y,z` the camera centre in metres, `qw..qz` the rotation), camera axes as COLMAP/OpenCV
-//! (x right, y down, z forward), and the PnP inlier count (a non-negative integer).
+//! (x right, y down, z forward), the PnP inlier count (a non-negative integer), and optionally
+//! `sigma_m`, the horizontal position sigma the relocalizer gives the fix (metres, positive;
+//! empty or an absent column: unknown, the fusion then uses its inlier-count law). Files
+//! without the `sigma_m` column (the layout before it) are read as before.
 //!
 //! The camera yaw is the direction of the camera's z axis (viewing direction) projected on the
 //! horizontal map plane, `atan2(z_w.y, z_w.x)`; it is undefined when the camera looks within
@@ -19,11 +22,16 @@ use std::path::Path;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-use crate::io::csv_with_header;
+use crate::io::csv_with_header_prefix;
 use crate::{Error, Result};
 
 /// Header of the observations CSV.
-pub const OBSERVATIONS_HEADER: [&str; 9] = ["t", "x", "y", "z", "qw", "qx", "qy", "qz", "inliers"];
+pub const OBSERVATIONS_HEADER: [&str; 10] = [
+    "t", "x", "y", "z", "qw", "qx", "qy", "qz", "inliers", "sigma_m",
+];
+
+/// Columns every observations file has (`sigma_m` is optional).
+pub const OBSERVATIONS_REQUIRED: usize = 9;
 
 /// A quaternion is accepted (and normalised) when `| |q| - 1 |` is at most this.
 pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
@@ -44,6 +52,9 @@ pub struct Fix {
     pub camera_yaw: Option<f64>,
     /// PnP inlier count.
     pub inliers: u32,
+    /// Horizontal position sigma the relocalizer gives this fix (the PnP geometry's, see
+    /// `relocalization::uncertainty`), metres; `None`: only the inlier count is known.
+    pub position_sigma_m: Option<f64>,
 }
 
 /// A row of the observations file that was dropped, and why.
@@ -89,23 +100,20 @@ pub fn level_camera(yaw: f64) -> UnitQuaternion<f64> {
 /// # Errors
 /// [`Error::Io`] when unreadable, [`Error::Parse`] for a malformed row or header.
 pub fn read_observations(path: &Path) -> Result<Observations> {
-    let mut rdr = csv_with_header(path, &OBSERVATIONS_HEADER)?;
+    let (mut rdr, columns) =
+        csv_with_header_prefix(path, &OBSERVATIONS_HEADER, OBSERVATIONS_REQUIRED)?;
     let mut fixes = Vec::new();
     let mut dropped = Vec::new();
     let mut last_t = f64::NEG_INFINITY;
     for (i, rec) in rdr.records().enumerate() {
         let line = i + 2;
         let rec = rec.map_err(|e| Error::parse(path, line, "row", e.to_string()))?;
-        if rec.len() != OBSERVATIONS_HEADER.len() {
+        if rec.len() != columns {
             return Err(Error::parse(
                 path,
                 line,
                 "row",
-                format!(
-                    "{} fields, expected {}",
-                    rec.len(),
-                    OBSERVATIONS_HEADER.len()
-                ),
+                format!("{} fields, expected {columns}", rec.len()),
             ));
         }
         let mut v = [0.0; 8];
@@ -149,6 +157,20 @@ pub fn read_observations(path: &Path) -> Result<Observations> {
             dropped.push(DroppedRow { line, reason });
             continue;
         }
+        let position_sigma_m = match rec.get(9).map(str::trim) {
+            None | Some("") => None,
+            Some(text) => match text.parse::<f64>() {
+                Ok(s) if s.is_finite() && s > 0.0 => Some(s),
+                _ => {
+                    return Err(Error::parse(
+                        path,
+                        line,
+                        "sigma_m",
+                        format!("`{text}` is not a positive number (or empty)"),
+                    ))
+                }
+            },
+        };
         let rot = UnitQuaternion::from_quaternion(q);
         fixes.push(Fix {
             t: v[0],
@@ -156,9 +178,15 @@ pub fn read_observations(path: &Path) -> Result<Observations> {
             y: v[2],
             camera_yaw: camera_yaw(&rot),
             inliers,
+            position_sigma_m,
         });
     }
     Ok(Observations { fixes, dropped })
+}
+
+/// The `sigma_m` field of a fix: its value, or empty when unknown.
+pub fn sigma_field(sigma: Option<f64>) -> String {
+    sigma.map(|s| format!("{s}")).unwrap_or_default()
 }
 
 /// Writes fixes as an observations CSV (level camera at height 0 looking along the yaw; a
@@ -175,8 +203,16 @@ pub fn write_observations(path: &Path, fixes: &[Fix]) -> Result<()> {
             let q = q.quaternion();
             writeln!(
                 w,
-                "{},{},{},0,{},{},{},{},{}",
-                f.t, f.x, f.y, q.w, q.i, q.j, q.k, f.inliers
+                "{},{},{},0,{},{},{},{},{},{}",
+                f.t,
+                f.x,
+                f.y,
+                q.w,
+                q.i,
+                q.j,
+                q.k,
+                f.inliers,
+                sigma_field(f.position_sigma_m)
             )
             .map_err(|e| Error::io(path, e))?;
         }

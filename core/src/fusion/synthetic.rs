@@ -164,6 +164,7 @@ pub fn generate(c: &SyntheticConfig) -> Result<SyntheticStream> {
             y,
             camera_yaw: Some(yaw),
             inliers: c.inliers,
+            position_sigma_m: None,
         });
         outlier.push(bad);
     }

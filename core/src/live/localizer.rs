@@ -42,6 +42,8 @@ pub struct CameraPose {
     pub world_from_cam: Isometry3<f64>,
     /// PnP inliers.
     pub inliers: u32,
+    /// Horizontal position sigma from the PnP geometry, metres, when the relocalizer gives one.
+    pub position_sigma_m: Option<f64>,
 }
 
 impl CameraPose {
@@ -54,6 +56,7 @@ impl CameraPose {
             y: c.y,
             camera_yaw: camera_yaw(&self.world_from_cam.rotation),
             inliers: self.inliers,
+            position_sigma_m: self.position_sigma_m,
         }
     }
 

@@ -77,6 +77,7 @@ impl PhotoLocalizer for MapLocalizer {
         let pose = out.pose.as_ref().map(|p| CameraPose {
             world_from_cam: p.cam_from_world.inverse(),
             inliers: p.inliers,
+            position_sigma_m: p.position_sigma_m,
         });
         Ok(LocalizeAnswer {
             pose,

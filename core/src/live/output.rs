@@ -6,7 +6,7 @@ use std::io::Write;
 use std::path::Path;
 
 use super::pipeline::JobRecord;
-use crate::fusion::observations::OBSERVATIONS_HEADER;
+use crate::fusion::observations::{sigma_field, OBSERVATIONS_HEADER};
 use crate::io::write_atomic;
 use crate::{Error, Result};
 
@@ -29,8 +29,17 @@ pub fn write_fix_observations(path: &Path, jobs: &[JobRecord]) -> Result<()> {
             Some((
                 fix.t,
                 format!(
-                    "{},{},{},{},{},{},{},{},{}",
-                    fix.t, fix.x, fix.y, z, q.w, q.i, q.j, q.k, fix.inliers
+                    "{},{},{},{},{},{},{},{},{},{}",
+                    fix.t,
+                    fix.x,
+                    fix.y,
+                    z,
+                    q.w,
+                    q.i,
+                    q.j,
+                    q.k,
+                    fix.inliers,
+                    sigma_field(fix.position_sigma_m)
                 ),
             ))
         })

@@ -215,6 +215,7 @@ mod tests {
             y: 0.0,
             camera_yaw: Some(0.0),
             inliers: 200,
+            position_sigma_m: None,
         }
     }
 
@@ -306,6 +307,7 @@ mod tests {
             y: 2.0,
             camera_yaw: Some(std::f64::consts::FRAC_PI_2),
             inliers: 100,
+            position_sigma_m: None,
         };
         let a = seq.align(2, f, 0.0);
         assert!((a.t - step(2).t).abs() < 1e-12);

@@ -93,7 +93,8 @@ pub fn localize_all(
 
 /// Header of the per-query log.
 pub const LOG_HEADER: &str = "name,t,localized,inliers,x,y,z,cluster_image,cluster_size,\
-retrieval_rank,support_image,support_distance_m,support_angle_deg,rejected_inliers,\
+retrieval_rank,support_image,support_distance_m,support_angle_deg,position_sigma_m,\
+rejected_inliers,\
 rejected_x,rejected_y,keypoints,prior_candidates,clusters_tried,features_ms,global_ms,\
 retrieval_ms,matching_ms,pnp_ms,total_ms";
 
@@ -120,7 +121,7 @@ pub fn write_log(path: &Path, queries: &[BatchQuery], outcomes: &[QueryOutcome])
             let tm = &o.times;
             writeln!(
                 w,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2}",
                 q.spec.name.replace(',', "_"),
                 opt(q.spec.t.map(|t| format!("{t:.6}"))),
                 u8::from(p.is_some()),
@@ -134,6 +135,7 @@ pub fn write_log(path: &Path, queries: &[BatchQuery], outcomes: &[QueryOutcome])
                 opt(p.map(|p| p.support_image.to_string())),
                 opt(p.map(|p| format!("{:.3}", p.support_distance_m))),
                 opt(p.map(|p| format!("{:.2}", p.support_angle_deg))),
+                opt(p.and_then(|p| p.position_sigma_m).map(|s| format!("{s:.4}"))),
                 o.rejected.as_ref().map_or(0, |r| r.inliers),
                 opt(rc.map(|c| format!("{:.4}", c.x))),
                 opt(rc.map(|c| format!("{:.4}", c.y))),

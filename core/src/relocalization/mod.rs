@@ -7,6 +7,7 @@
 //! - [`prior`]: the optional PDR position prior and the k-d tree of camera centres.
 //! - [`cluster`]: scene clusters of the retrieved images.
 //! - [`pnp`]: OpenCV PnP RANSAC (AP3P) + LM refinement.
+//! - [`uncertainty`]: the covariance of a PnP camera centre from its inliers.
 //! - [`relocalizer`]: [`Relocalizer::localize`], the whole query.
 //! - [`queries`]: query lists (folder, `images.csv`, hloc lists) and `camera.json`.
 //! - [`batch`]: many queries on worker threads, the per-query CSV log.
@@ -22,6 +23,7 @@ pub mod prior;
 pub mod queries;
 pub mod relocalizer;
 pub mod results;
+pub mod uncertainty;
 
 pub use batch::{localize_all, median_p90, write_log, BatchQuery};
 pub use camera::{read_queries_with_intrinsics, QueryCamera};

@@ -2,7 +2,7 @@
 //! minimal solver (on the correspondences of the most similar descriptors when
 //! [`PnpConfig::ransac_points`] caps them), the inliers of its pose among all correspondences,
 //! Levenberg-Marquardt refinement (`solvePnPRefineLM`) on those, and the inliers counted again
-//! through the refined pose.
+//! through the refined pose, with the centre's uncertainty from their geometry.
 
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use opencv::core::{Mat, Point2d, Point3d, TermCriteria, Vector};
@@ -10,6 +10,7 @@ use opencv::prelude::*;
 
 use super::camera::QueryCamera;
 use super::config::PnpConfig;
+use super::uncertainty::{horizontal_sigma, pose_covariance};
 use crate::{Error, Result};
 
 /// A PnP solution.
@@ -19,7 +20,13 @@ pub struct PnpPose {
     pub cam_from_world: Isometry3<f64>,
     /// Indices of the inlier correspondences (through the refined pose).
     pub inliers: Vec<usize>,
+    /// Largest horizontal standard deviation of the camera centre from the inliers' geometry
+    /// and reprojection noise, map units ([`super::uncertainty`]); `None` when degenerate.
+    pub position_sigma: Option<f64>,
 }
+
+/// Rounds of refinement on the inliers of the previous pose at most.
+const REFINE_ROUNDS: usize = 4;
 
 fn cv(e: opencv::Error) -> Error {
     Error::OpenCv(e.to_string())
@@ -165,32 +172,47 @@ pub fn solve_pnp(
     let Some(ransac_pose) = pose_of(&rvec, &tvec)? else {
         return Ok(None);
     };
-    // Refine on the inliers among all correspondences, not only the sampled ones.
-    let support = inliers_of(&ransac_pose, world, image, camera, config.max_error_px);
-    if support.len() < 4 {
-        return Ok(None);
-    }
-    let (sub_obj, sub_img) = cv_points(world, image, &support);
+    // Refine on the inliers among all correspondences, not only the sampled ones, and again on
+    // the inliers of the refined pose until they settle: the RANSAC pose's own inlier set
+    // leans towards that (minimal-sample) pose.
     let criteria = TermCriteria::new(
         opencv::core::TermCriteria_COUNT + opencv::core::TermCriteria_EPS,
         20,
         f64::EPSILON,
     )
     .map_err(cv)?;
-    opencv::calib3d::solve_pnp_refine_lm(
-        &sub_obj, &sub_img, &k, &d, &mut rvec, &mut tvec, criteria,
-    )
-    .map_err(cv)?;
-    let Some(pose) = pose_of(&rvec, &tvec)? else {
-        return Ok(None);
-    };
-    let inliers = inliers_of(&pose, world, image, camera, config.max_error_px);
+    let mut support = inliers_of(&ransac_pose, world, image, camera, config.max_error_px);
+    let mut pose = ransac_pose;
+    for _ in 0..REFINE_ROUNDS {
+        if support.len() < 4 {
+            return Ok(None);
+        }
+        let (sub_obj, sub_img) = cv_points(world, image, &support);
+        opencv::calib3d::solve_pnp_refine_lm(
+            &sub_obj, &sub_img, &k, &d, &mut rvec, &mut tvec, criteria,
+        )
+        .map_err(cv)?;
+        let Some(refined) = pose_of(&rvec, &tvec)? else {
+            return Ok(None);
+        };
+        pose = refined;
+        let again = inliers_of(&pose, world, image, camera, config.max_error_px);
+        let settled = again == support;
+        support = again;
+        if settled {
+            break;
+        }
+    }
+    let inliers = support;
     if (inliers.len() as u32) < config.min_inliers {
         return Ok(None);
     }
+    let position_sigma =
+        pose_covariance(&pose, world, image, &inliers, camera).map(|c| horizontal_sigma(&c));
     Ok(Some(PnpPose {
         cam_from_world: pose,
         inliers,
+        position_sigma,
     }))
 }
 

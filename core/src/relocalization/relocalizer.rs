@@ -26,7 +26,7 @@ use super::camera::QueryCamera;
 use super::cluster::{scene_clusters, Cluster};
 use super::config::RelocConfig;
 use super::map::LocalizationMap;
-use super::pnp::solve_pnp;
+use super::pnp::{solve_pnp, PnpPose};
 use super::prior::{CentreIndex, PositionPrior};
 use crate::features::matching::match_descriptors;
 use crate::features::{Extractor, Features, GrayImage, LocalFeatures, MatchConfig};
@@ -59,6 +59,9 @@ pub struct QueryPose {
     pub cam_from_world: Isometry3<f64>,
     /// PnP inliers after refinement.
     pub inliers: u32,
+    /// Largest horizontal standard deviation of the camera centre from the PnP geometry,
+    /// metres (map units); `None` when degenerate.
+    pub position_sigma_m: Option<f64>,
     /// Image id of the retrieved image the winning cluster grew from.
     pub cluster_image: u32,
     /// Images in that cluster.
@@ -88,6 +91,7 @@ impl QueryPose {
             y: c.y,
             camera_yaw: camera_yaw(&self.cam_from_world.rotation.inverse()),
             inliers: self.inliers,
+            position_sigma_m: self.position_sigma_m,
         }
     }
 }
@@ -397,8 +401,7 @@ impl Relocalizer {
                 rejected_by_aliasing: false,
             };
             if let Some(pnp) = pnp {
-                let (pose, passes) =
-                    self.describe(cluster, &pnp.cam_from_world, &pnp.inliers, &source);
+                let (pose, passes) = self.describe(cluster, &pnp, &source);
                 trial.inliers = pose.inliers;
                 trial.rejected_by_aliasing = !passes;
                 if passes {
@@ -559,10 +562,10 @@ impl Relocalizer {
     fn describe(
         &self,
         cluster: &Cluster,
-        pose: &Isometry3<f64>,
-        inliers: &[usize],
+        pnp: &PnpPose,
         source: &[Vec<usize>],
     ) -> (QueryPose, bool) {
+        let (pose, inliers) = (&pnp.cam_from_world, &pnp.inliers);
         let mut per_image: HashMap<usize, u32> = HashMap::new();
         for &k in inliers {
             for &i in &source[k] {
@@ -606,6 +609,7 @@ impl Relocalizer {
             QueryPose {
                 cam_from_world: *pose,
                 inliers: inliers.len() as u32,
+                position_sigma_m: pnp.position_sigma,
                 cluster_image: self.map.images[cluster.seed].image_id,
                 cluster_size: cluster.images.len(),
                 retrieval_rank: cluster.retrieval_rank,

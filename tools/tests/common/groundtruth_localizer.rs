@@ -142,6 +142,7 @@ impl PhotoLocalizer for TruthLocalizer {
             pose: Some(CameraPose {
                 world_from_cam: pose,
                 inliers: self.inliers,
+                position_sigma_m: None,
             }),
             stages: vec![("truth".into(), 0.0)],
         })
