@@ -1,7 +1,9 @@
 //! The evaluation of estimates against a reference: time offset, association, alignment,
 //! errors and statistics, loop error, and the per-step errors plotted against detected steps.
 //!
-//! Per estimate: its times are shifted by `time_offset_s` into the reference clock; pairs are
+//! Per estimate: its times are shifted by `time_offset_s` into the reference clock (and, for a
+//! phone held `phone_ahead_m` in front of a walker whose body the reference follows, its points
+//! moved back along its motion, [`walker_positions`]); pairs are
 //! formed by [`associate`]; the alignment is fitted on those pairs (or on the start for
 //! `start`) and applied to the estimate; each pair's error is the distance ([`ErrorDims`])
 //! between the aligned estimate and the reference. The loop error, defined only when the
@@ -21,6 +23,7 @@ use crate::associate::{
 use crate::error::{EvalError, Result};
 use crate::estimate::{Estimate, EstimatePoint};
 use crate::metrics::{error_stats, ErrorDims, ErrorStats};
+use crate::phone_ahead::walker_positions;
 use crate::reference::{Reference, LOOP_THRESHOLD_M};
 
 /// An estimate ending more than this before the reference's last time has not walked the whole
@@ -44,6 +47,10 @@ pub struct EvalConfig {
     pub time_offset_s: f64,
     /// Horizontal or 3-D errors.
     pub errors: ErrorDims,
+    /// The estimates are of a phone held this far ahead of the walker, and the reference is
+    /// the walker's body (marker points): each estimate point is moved back by it along the
+    /// estimate's direction of motion first ([`walker_positions`]), metres; 0 = compare as given.
+    pub phone_ahead_m: f64,
 }
 
 impl Default for EvalConfig {
@@ -55,6 +62,7 @@ impl Default for EvalConfig {
             end_hold_s: DEFAULT_END_HOLD_S,
             time_offset_s: 0.0,
             errors: ErrorDims::Horizontal,
+            phone_ahead_m: 0.0,
         }
     }
 }
@@ -79,6 +87,12 @@ impl EvalConfig {
         }
         if !self.time_offset_s.is_finite() {
             return Err(EvalError::Config("time_offset_s must be finite".into()));
+        }
+        if !(self.phone_ahead_m.is_finite() && self.phone_ahead_m >= 0.0) {
+            return Err(EvalError::Config(format!(
+                "phone_ahead_m = {} must be >= 0",
+                self.phone_ahead_m
+            )));
         }
         Ok(())
     }
@@ -189,7 +203,7 @@ fn evaluate_one(
             message: "the estimate has no points".into(),
         });
     }
-    let shifted: Vec<EstimatePoint> = estimate
+    let timed: Vec<EstimatePoint> = estimate
         .points
         .iter()
         .map(|p| EstimatePoint {
@@ -197,6 +211,7 @@ fn evaluate_one(
             ..*p
         })
         .collect();
+    let shifted = walker_positions(&timed, cfg.phone_ahead_m);
     let assoc = associate(
         &reference.points,
         &shifted,
@@ -364,6 +379,53 @@ mod tests {
             points,
             origin: None,
         }
+    }
+
+    #[test]
+    fn a_phone_held_ahead_is_moved_back_onto_the_walker() {
+        // Markers passed on foot along x; the phone runs 0.3 m ahead of the walker.
+        let points = (0..3)
+            .map(|k| RefPoint {
+                t: 5.0 * k as f64,
+                x: 5.0 * k as f64,
+                y: 0.0,
+                z: None,
+                id: None,
+            })
+            .collect();
+        let r = Reference::new("line".into(), ReferenceFormat::Markers, points, vec![]).unwrap();
+        let mut est = walk(0.0);
+        est.points = (0..=10)
+            .map(|k| EstimatePoint {
+                t: k as f64,
+                position: Vector3::new(k as f64 + 0.3, 0.0, 0.0),
+                step: k,
+            })
+            .collect();
+        let plain = &evaluate(&r, std::slice::from_ref(&est), &EvalConfig::default())
+            .unwrap()
+            .results[0];
+        assert!(
+            (plain.stats.rmse - 0.3).abs() < 1e-9,
+            "{}",
+            plain.stats.rmse
+        );
+        let cfg = EvalConfig {
+            phone_ahead_m: 0.3,
+            ..EvalConfig::default()
+        };
+        let ev = evaluate(&r, &[est], &cfg).unwrap();
+        assert!(
+            ev.results[0].stats.max < 1e-9,
+            "{}",
+            ev.results[0].stats.max
+        );
+        assert!(crate::report::table_markdown(&ev).contains("0.3 m ahead"));
+        let bad = EvalConfig {
+            phone_ahead_m: -0.3,
+            ..EvalConfig::default()
+        };
+        assert!(matches!(bad.validate(), Err(EvalError::Config(_))));
     }
 
     #[test]

@@ -10,6 +10,7 @@ pub mod estimate;
 pub mod evaluate;
 pub mod localization;
 pub mod metrics;
+pub mod phone_ahead;
 pub mod photo_degradation;
 pub mod plot;
 pub mod reference;

@@ -144,6 +144,12 @@ fn notes(ev: &Evaluation) -> Vec<String> {
         ev.config.association.name(),
         ev.config.time_offset_s,
     )];
+    if ev.config.phone_ahead_m > 0.0 {
+        n.push(format!(
+            "Estimates taken as a phone held {} m ahead of the walker: moved back by that along their motion before comparing.",
+            ev.config.phone_ahead_m
+        ));
+    }
     if ev.config.align != crate::align::AlignMode::None {
         for r in &ev.results {
             let t = &r.ref_from_est;

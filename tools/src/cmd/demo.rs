@@ -1,7 +1,8 @@
 //! `reloc-pdr demo`: the whole pipeline on a built-in scenario, as a user would run it:
 //! `simulate` -> `build-map --tags` (the map in the surveyed frame, metric scale) -> `run --map
 //! --method all` (PDR, DW-PDR/vision and Ours from the same fixes) -> `eval` against the marker
-//! points and against the full ground-truth trajectory. Each stage is the subcommand itself
+//! points (which the walker passes on foot: `--phone-ahead` the world's holding distance) and
+//! against the full ground-truth trajectory (the phone's). Each stage is the subcommand itself
 //! (same checks, same progress bars); the demo adds the report folder: `README.md` (the
 //! paper-style tables, the run's counts and where the time went), `metrics.json` (labels `PDR`,
 //! `DW-PDR/vision`, `Ours`), and the evaluations' tables and plots in `eval-markers/` and
@@ -289,17 +290,25 @@ fn run_one(args: &Args, sc: DemoScenario, dir: &Path) -> Result<(String, Value)>
     let ours_model = reloc_pdr_core::fusion::FusionConfig::default().model;
     let ours_file = format!("{}.csv", super::run::ours_method(ours_model).label());
     let est = estimates(&ours_file);
+    // The markers are passed on foot, the truth is the phone's: the phone held ahead of the
+    // walker is moved back onto the walker for the markers only.
+    let phone_ahead = reloc_pdr_eval::synthetic::world::WorldDescription::builtin(sc.name())?
+        .walk
+        .hold
+        .forward_m;
     let mut evals = Vec::new();
-    for (what, reference, folder) in [
+    for (what, reference, folder, ahead) in [
         (
             "markers",
             scenario.join("query/markers.csv"),
             "eval-markers",
+            phone_ahead,
         ),
         (
             "ground truth",
             scenario.join("query/groundtruth.tum"),
             "eval-groundtruth",
+            0.0,
         ),
     ] {
         let out = dir.join(folder);
@@ -313,7 +322,12 @@ fn run_one(args: &Args, sc: DemoScenario, dir: &Path) -> Result<(String, Value)>
                     (*label).to_owned(),
                 ]);
             }
-            argv.extend(["--out".into(), s(&out)]);
+            argv.extend([
+                "--phone-ahead".into(),
+                ahead.to_string(),
+                "--out".into(),
+                s(&out),
+            ]);
             super::eval::execute(parse("eval", &argv)?)
         })?;
         evals.push((what, folder, out));

@@ -107,6 +107,11 @@ pub struct Args {
     /// Seconds added to the estimate times to get reference times.
     #[arg(long, allow_hyphen_values = true)]
     time_offset: Option<f64>,
+    /// The estimates are a phone held this far ahead of the walker and the reference is the
+    /// walker's body (marker points passed on foot): estimate points are moved back by it along
+    /// their direction of motion before comparing, metres.
+    #[arg(long, default_value_t = 0.0)]
+    phone_ahead: f64,
     /// Output directory.
     #[arg(long)]
     out: PathBuf,
@@ -167,6 +172,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
             ErrorsArg::Horizontal => ErrorDims::Horizontal,
             ErrorsArg::Full3d => ErrorDims::Full3d,
         },
+        phone_ahead_m: args.phone_ahead,
     };
     let ev = evaluate(&reference, &estimates, &cfg)?;
     report::write_reports(&ev, &args.out)?;
