@@ -128,6 +128,16 @@ fn tiny_end_to_end_fused_rmse_bound() {
     assert!(ours < 0.5, "Ours RMSE {ours:.3} m");
     assert!(ours < pdr, "Ours {ours:.3} vs PDR {pdr:.3}");
 
+    // Every fix carries the PnP geometry's sigma, and the fusion uses it.
+    let fixes = reloc_pdr_core::fusion::read_observations(&obs)
+        .expect("observations")
+        .fixes;
+    assert!(!fixes.is_empty());
+    assert!(
+        fixes.iter().all(|f| f.position_sigma_m.is_some_and(|s| s > 0.0 && s < 1.0)),
+        "a fix without a PnP sigma"
+    );
+
     // The observations file replays the same fusion through `run --observations`.
     let replay = dir.path().join("replay.csv");
     ok(
