@@ -134,7 +134,9 @@ fn tiny_end_to_end_fused_rmse_bound() {
         .fixes;
     assert!(!fixes.is_empty());
     assert!(
-        fixes.iter().all(|f| f.position_sigma_m.is_some_and(|s| s > 0.0 && s < 1.0)),
+        fixes
+            .iter()
+            .all(|f| f.position_sigma_m.is_some_and(|s| s > 0.0 && s < 1.0)),
         "a fix without a PnP sigma"
     );
 

@@ -30,6 +30,14 @@ pub struct PnpConfig {
 /// 4 px 21 % (a training figure; see the README).
 pub const PNP_THRESHOLD_PX: f64 = 4.0;
 
+/// Default [`RelocConfig::max_cluster`]: the paper allows up to 20 images per cluster; 10 (the
+/// seed and its 9 most covisible images) keeps the correspondences on the images that see the
+/// query's scene best. On corridor seed 1 (every 7th photo; a training figure) it raised recall at
+/// (0.25 m, 2°) from 70.7 to 76.0 % and cut the latency 37 %, with 17.3 instead of 14.0 % wrong
+/// places without a prior; on overcast and `tiny`, where nothing was chosen, recall rose by 2
+/// points and latency fell 17-61 % (overcast: 7.9 instead of 5.9 % wrong places).
+pub const MAX_CLUSTER: usize = 10;
+
 /// Default [`RelocConfig::ambiguity_m`]: further apart than this, two 3-D points matched by one
 /// query keypoint are two instances of a pattern, not one feature triangulated twice.
 pub const AMBIGUITY_M: f64 = 0.25;
@@ -75,7 +83,8 @@ impl Default for AliasingCheck {
 pub struct RelocConfig {
     /// Database images retrieved by global descriptor (the paper's k; default 10).
     pub top_k: usize,
-    /// Largest scene cluster (the retrieved image and its covisible images; default 20).
+    /// Largest scene cluster (the retrieved image and its most covisible images;
+    /// [`MAX_CLUSTER`] by default).
     pub max_cluster: usize,
     /// Covisible images sharing fewer 3-D points than this stay out of a cluster.
     pub min_shared_points: u32,
@@ -108,7 +117,7 @@ impl Default for RelocConfig {
     fn default() -> Self {
         Self {
             top_k: 10,
-            max_cluster: 20,
+            max_cluster: MAX_CLUSTER,
             min_shared_points: 1,
             matching: None,
             pnp: PnpConfig::default(),

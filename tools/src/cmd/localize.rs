@@ -58,8 +58,8 @@ pub struct Args {
     /// Database images retrieved per query.
     #[arg(long, default_value_t = 10)]
     top_k: usize,
-    /// Largest scene cluster.
-    #[arg(long, default_value_t = 20)]
+    /// Largest scene cluster (the retrieved image and its most covisible images).
+    #[arg(long, default_value_t = reloc_pdr_core::relocalization::config::MAX_CLUSTER)]
     max_cluster: usize,
     /// Turn off the perceptual-aliasing check (pose vs. the supporting database camera).
     #[arg(long)]

@@ -66,6 +66,9 @@ pub struct LiveArgs {
     /// With --map: database images retrieved per photo.
     #[arg(long, value_name = "K", default_value_t = 10)]
     pub top_k: usize,
+    /// With --map: largest scene cluster (a retrieved image and its most covisible images).
+    #[arg(long, value_name = "N", default_value_t = reloc_pdr_core::relocalization::config::MAX_CLUSTER)]
+    pub max_cluster: usize,
     /// With --map: turn off the relocalizer's perceptual-aliasing check.
     #[arg(long)]
     pub no_aliasing_check: bool,
@@ -220,6 +223,7 @@ pub fn run_map(
     let kind = lmap.feature_kind;
     let mut reloc_config = RelocConfig {
         top_k: live_args.top_k,
+        max_cluster: live_args.max_cluster,
         match_cluster_points: live_args.match_cluster_points,
         ..RelocConfig::default()
     };
