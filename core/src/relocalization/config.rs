@@ -35,7 +35,10 @@ pub const PNP_THRESHOLD_PX: f64 = 4.0;
 /// query's scene best. On corridor seed 1 (every 7th photo; a training figure) it raised recall at
 /// (0.25 m, 2°) from 70.7 to 76.0 % and cut the latency 37 %, with 17.3 instead of 14.0 % wrong
 /// places without a prior; on overcast and `tiny`, where nothing was chosen, recall rose by 2
-/// points and latency fell 17-61 % (overcast: 7.9 instead of 5.9 % wrong places).
+/// points and latency fell 17-61 % (overcast: 7.9 instead of 5.9 % wrong places). On the real
+/// lund photos (a 20-image map, where a cluster of 20 is the whole map) it costs: one of nine
+/// held-out photos is no longer localized (22 inliers with 20), and `lund_holdout`'s 25.jpg goes
+/// from right to 0.40 units, 13.8° off. `--max-cluster 20` is the paper's setting.
 pub const MAX_CLUSTER: usize = 10;
 
 /// Default [`RelocConfig::ambiguity_m`]: further apart than this, two 3-D points matched by one
