@@ -20,8 +20,12 @@ fn write(dir: &Path, body: &str) -> std::path::PathBuf {
 
 fn parse_error(body: &str) -> (usize, String) {
     let dir = tempfile::tempdir().unwrap();
-    let p = write(dir.path(), body);
-    match read_observations(&p).unwrap_err() {
+    parse_error_of(&write(dir.path(), body))
+}
+
+/// Line and field of the parse error reading `p` gives (it must give one, naming `p`).
+fn parse_error_of(p: &Path) -> (usize, String) {
+    match read_observations(p).unwrap_err() {
         Error::Parse {
             path, line, field, ..
         } => {
@@ -97,19 +101,11 @@ fn the_optional_sigma_column_is_read_written_and_checked() {
             format!("{HEADER},sigma_m\n1.0,2,3,0,{LEVEL_X},100,{bad}\n"),
         )
         .unwrap();
-        match read_observations(&p).unwrap_err() {
-            Error::Parse { line, field, .. } => {
-                assert_eq!((line, field.as_str()), (2, "sigma_m"), "{why}")
-            }
-            other => panic!("{why}: expected a parse error, got {other}"),
-        }
+        assert_eq!(parse_error_of(&p), (2, "sigma_m".into()), "{why}");
     }
     // A row without the sigma field in a file that has the column.
     std::fs::write(&p, format!("{HEADER},sigma_m\n1.0,2,3,0,{LEVEL_X},100\n")).unwrap();
-    assert!(matches!(
-        read_observations(&p).unwrap_err(),
-        Error::Parse { line: 2, .. }
-    ));
+    assert_eq!(parse_error_of(&p), (2, "row".into()));
     // An unknown extra column is a header error.
     std::fs::write(&p, format!("{HEADER},sigma_m,extra\n")).unwrap();
     let e = read_observations(&p).unwrap_err().to_string();
