@@ -5,7 +5,9 @@
 //! product. Similarities are computed a block of rows at a time as one matrix product
 //! (`ndarray`'s `matrixmultiply` GEMM, f32), the blocks in parallel with rayon; each block
 //! also yields its best row for every column, which gives the reverse nearest neighbours for
-//! the mutual check without a second pass.
+//! the mutual check without a second pass. Both scans of a block (best two per row, best row
+//! per column) run eight lanes at a time (`wide::f32x8`): written as plain loops with branches
+//! they took more time than the GEMM itself, and the compiler did not vectorize them.
 //!
 //! Written by hand rather than through OpenCV's `BFMatcher`: the workspace builds OpenCV
 //! without `features2d`, the job is a GEMM plus a scan, and the ratio test, mutual check and
@@ -14,6 +16,7 @@
 
 use ndarray::{ArrayView2, Axis};
 use rayon::prelude::*;
+use wide::{f32x8, CmpGt};
 
 use super::decode::Features;
 use super::extractor::FeatureKind;
@@ -102,8 +105,118 @@ struct RowBest {
     s2: f32,
 }
 
-/// One block's rows (best two each) and, per column, its best `(similarity, row)`.
-type Block = (Vec<RowBest>, Vec<(f32, usize)>);
+/// One block's rows (best two each) and, per column, its best row.
+type Block = (Vec<RowBest>, ColumnBest);
+
+/// Lanes of the SIMD scans below (`wide`'s `f32x8`). Written with branches, the scans cost
+/// more than the GEMM; the compiler does not vectorize them on its own.
+const LANES: usize = 8;
+
+/// Indices are carried in `f32` lanes beside the values: exact below 2^24.
+const MAX_SET: usize = 1 << 24;
+
+fn lanes_of(v: &[f32]) -> f32x8 {
+    f32x8::new(std::array::from_fn(|l| v[l]))
+}
+
+/// The best and second-best similarity of a row; the first index wins ties, as a plain
+/// left-to-right scan with `>` would give.
+fn row_best_two(row: &[f32]) -> RowBest {
+    let mut m1 = f32x8::splat(f32::NEG_INFINITY);
+    let mut m2 = m1;
+    let mut i1 = f32x8::splat(0.0);
+    let mut idx = f32x8::new([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
+    let step = f32x8::splat(LANES as f32);
+    let lanes = row.chunks_exact(LANES);
+    let rest = lanes.remainder();
+    for v in lanes {
+        let x = lanes_of(v);
+        let gt = x.cmp_gt(m1);
+        m2 = m2.fast_max(gt.blend(m1, x));
+        i1 = gt.blend(idx, i1);
+        m1 = gt.blend(x, m1);
+        idx += step;
+    }
+    let (m1, m2, i1) = (m1.to_array(), m2.to_array(), i1.to_array());
+    // The lane with the largest best (lowest index on ties) wins; the others' bests compete
+    // with its second best.
+    let w = (0..LANES).fold(0, |w, l| {
+        if m1[l] > m1[w] || (m1[l] == m1[w] && i1[l] < i1[w]) {
+            l
+        } else {
+            w
+        }
+    });
+    let mut rb = RowBest {
+        best: i1[w] as usize,
+        s1: m1[w],
+        s2: (0..LANES)
+            .map(|l| if l == w { m2[l] } else { m1[l] })
+            .fold(f32::NEG_INFINITY, |a, b| if b > a { b } else { a }),
+    };
+    let offset = row.len() - rest.len();
+    for (j, &x) in rest.iter().enumerate() {
+        if x > rb.s1 {
+            rb.s2 = rb.s1;
+            rb.s1 = x;
+            rb.best = offset + j;
+        } else if x > rb.s2 {
+            rb.s2 = x;
+        }
+    }
+    rb
+}
+
+/// Per column of a similarity matrix, its best value and the first row that has it (as `f32`).
+struct ColumnBest {
+    value: Vec<f32>,
+    row: Vec<f32>,
+}
+
+impl ColumnBest {
+    fn new(n: usize) -> Self {
+        Self {
+            value: vec![f32::NEG_INFINITY; n],
+            row: vec![-1.0; n],
+        }
+    }
+
+    /// Takes row `r` into account (rows in increasing order).
+    fn update(&mut self, row: &[f32], r: usize) {
+        let rf = r as f32;
+        let rv = f32x8::splat(rf);
+        let mut values = self.value.chunks_exact_mut(LANES);
+        let mut rows = self.row.chunks_exact_mut(LANES);
+        let mut xs = row.chunks_exact(LANES);
+        for ((v, i), x) in (&mut values).zip(&mut rows).zip(&mut xs) {
+            let (x, old) = (lanes_of(x), lanes_of(v));
+            let gt = x.cmp_gt(old);
+            v.copy_from_slice(&gt.blend(x, old).to_array());
+            i.copy_from_slice(&gt.blend(rv, lanes_of(i)).to_array());
+        }
+        let tail = values
+            .into_remainder()
+            .iter_mut()
+            .zip(rows.into_remainder())
+            .zip(xs.remainder());
+        for ((v, i), &x) in tail {
+            if x > *v {
+                *v = x;
+                *i = rf;
+            }
+        }
+    }
+
+    /// Takes a later block's columns into account.
+    fn merge(&mut self, later: &Self) {
+        for (k, (&x, &r)) in later.value.iter().zip(&later.row).enumerate() {
+            if x > self.value[k] {
+                self.value[k] = x;
+                self.row[k] = r;
+            }
+        }
+    }
+}
 
 fn l2_from_similarity(s: f32) -> f32 {
     (2.0 - 2.0 * s).max(0.0).sqrt()
@@ -160,6 +273,11 @@ pub fn nearest_neighbours(a: &[f32], b: &[f32], dim: usize) -> Result<Vec<Neighb
     if na == 0 || nb == 0 {
         return Ok(Vec::new());
     }
+    if na.max(nb) >= MAX_SET {
+        return Err(Error::Config(format!(
+            "descriptor sets of {na} and {nb}: at most {MAX_SET} each"
+        )));
+    }
     let av = ArrayView2::from_shape((na, dim), a).map_err(|e| Error::Config(e.to_string()))?;
     let bv = ArrayView2::from_shape((nb, dim), b).map_err(|e| Error::Config(e.to_string()))?;
     let bt = bv.t();
@@ -170,42 +288,23 @@ pub fn nearest_neighbours(a: &[f32], b: &[f32], dim: usize) -> Result<Vec<Neighb
         .map(|(k, chunk)| {
             let sim = chunk.dot(&bt);
             let row0 = k * BLOCK_ROWS;
-            let mut cols = vec![(f32::NEG_INFINITY, usize::MAX); nb];
+            let mut cols = ColumnBest::new(nb);
             let rows = sim
                 .outer_iter()
                 .enumerate()
                 .map(|(r, row)| {
-                    let mut rb = RowBest {
-                        best: 0,
-                        s1: f32::NEG_INFINITY,
-                        s2: f32::NEG_INFINITY,
-                    };
-                    for (j, &s) in row.iter().enumerate() {
-                        if s > rb.s1 {
-                            rb.s2 = rb.s1;
-                            rb.s1 = s;
-                            rb.best = j;
-                        } else if s > rb.s2 {
-                            rb.s2 = s;
-                        }
-                        if s > cols[j].0 {
-                            cols[j] = (s, row0 + r);
-                        }
-                    }
-                    rb
+                    let row = row.as_slice().expect("a fresh GEMM result is row-major");
+                    cols.update(row, row0 + r);
+                    row_best_two(row)
                 })
                 .collect();
             (rows, cols)
         })
         .collect();
     // Reverse nearest neighbour of each column: the first block's row wins ties.
-    let mut col_best = vec![(f32::NEG_INFINITY, usize::MAX); nb];
+    let mut col_best = ColumnBest::new(nb);
     for (_, cols) in &blocks {
-        for (cb, &c) in col_best.iter_mut().zip(cols) {
-            if c.0 > cb.0 {
-                *cb = c;
-            }
-        }
+        col_best.merge(cols);
     }
     Ok(blocks
         .iter()
@@ -215,7 +314,7 @@ pub fn nearest_neighbours(a: &[f32], b: &[f32], dim: usize) -> Result<Vec<Neighb
             b: rb.best,
             similarity: rb.s1,
             second_similarity: rb.s2,
-            mutual: col_best[rb.best].1 == i,
+            mutual: col_best.row[rb.best] == i as f32,
         })
         .collect())
 }
@@ -363,6 +462,47 @@ mod tests {
         let got: Vec<_> = got.iter().map(|m| (m.a, m.b)).collect();
         assert_eq!(got, want);
         assert!(!want.is_empty());
+    }
+
+    #[test]
+    fn simd_scans_keep_the_first_index_on_ties() {
+        // Small integer components: every dot product is exact, so ties are exact, and the
+        // set sizes leave remainders after the 8-lane chunks and span several row blocks.
+        let dim = 3;
+        let mut state = 7u64;
+        let mut digit = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((state >> 33) % 3) as f32
+        };
+        for (na, nb) in [(1, 1), (5, 13), (37, 21), (300, 203)] {
+            let a: Vec<f32> = (0..na * dim).map(|_| digit()).collect();
+            let b: Vec<f32> = (0..nb * dim).map(|_| digit()).collect();
+            let dot = |i: usize, j: usize| -> f32 {
+                (0..dim).map(|k| a[i * dim + k] * b[j * dim + k]).sum()
+            };
+            let got = nearest_neighbours(&a, &b, dim).unwrap();
+            for (i, n) in got.iter().enumerate() {
+                let (mut best, mut s1, mut s2) = (0, f32::NEG_INFINITY, f32::NEG_INFINITY);
+                for j in 0..nb {
+                    let s = dot(i, j);
+                    if s > s1 {
+                        (s2, s1, best) = (s1, s, j);
+                    } else if s > s2 {
+                        s2 = s;
+                    }
+                }
+                let first_row =
+                    (0..na).fold(0, |r, ii| if dot(ii, best) > dot(r, best) { ii } else { r });
+                assert_eq!(
+                    (n.b, n.similarity, n.second_similarity),
+                    (best, s1, s2),
+                    "{na}x{nb} row {i}"
+                );
+                assert_eq!(n.mutual, first_row == i, "{na}x{nb} row {i}");
+            }
+        }
     }
 
     #[test]
