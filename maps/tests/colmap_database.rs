@@ -542,3 +542,37 @@ fn colmap_matches_importer_accepts_our_keypoints_and_descriptors() {
         assert!(raw.len() >= g.inliers.len());
     }
 }
+
+/// The fuzzer's database seed (`maps/fuzz/seeds/database/tiny.db`) is a genuine COLMAP 3.8
+/// database: `feature_extractor` (60 SIFT features at most) and `exhaustive_matcher` on two
+/// consecutive `tiny` seed 7 mapping renders. The reader must keep reading it whole, so the
+/// fuzzer starts from a file that reaches every table reader.
+#[test]
+fn fuzz_seed_is_a_colmap_database_read_whole() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds/database/tiny.db");
+    let db = Database::open_read_only(&path).expect("the seed opens");
+    let cameras = db.cameras().expect("cameras");
+    assert_eq!(cameras.len(), 1);
+    let images = db.images().expect("images");
+    let names: Vec<&str> = images.values().map(|i| i.name.as_str()).collect();
+    assert_eq!(names, ["a.png", "b.png"]);
+    let counts: Vec<(usize, usize)> = images
+        .keys()
+        .map(|&id| {
+            let kp = db.keypoints(id).expect("keypoints").expect("present");
+            let d = db.descriptors(id).expect("descriptors").expect("present");
+            assert_eq!(d.cols, 128);
+            (kp.len(), d.data.len() / d.cols)
+        })
+        .collect();
+    assert_eq!(counts, [(107, 107), (92, 92)]);
+    let matches = db.all_matches().expect("matches");
+    assert_eq!(matches.len(), 1);
+    assert_eq!((matches[0].0, matches[0].1.len()), ((1, 2), 38));
+    let geometries = db.all_two_view_geometries().expect("two-view geometries");
+    assert_eq!(geometries.len(), 1);
+    let (pair, g) = &geometries[0];
+    assert_eq!((*pair, g.inliers.len()), ((1, 2), 37));
+    assert_eq!(g.config, TwoViewConfig::from_id(3).expect("a known configuration"));
+    assert!(g.f.is_some() && g.e.is_some());
+}
