@@ -573,6 +573,6 @@ fn fuzz_seed_is_a_colmap_database_read_whole() {
     assert_eq!(geometries.len(), 1);
     let (pair, g) = &geometries[0];
     assert_eq!((*pair, g.inliers.len()), ((1, 2), 37));
-    assert_eq!(g.config, TwoViewConfig::from_id(3).expect("a known configuration"));
+    assert_eq!(g.config, TwoViewConfig::Uncalibrated);
     assert!(g.f.is_some() && g.e.is_some());
 }
