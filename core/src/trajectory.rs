@@ -15,6 +15,11 @@ use crate::io::{
 };
 use crate::{Error, Result};
 
+/// Two steps further apart in time than this have a standstill between them, seconds (the step
+/// period of slow walking is about 1 s): the fusion's bout ends and the evaluation of per-step
+/// trajectories use it.
+pub const STANDSTILL_S: f64 = 1.5;
+
 /// Header of the trajectory CSV.
 pub const TRAJECTORY_HEADER: [&str; 6] = ["t", "step", "x", "y", "heading", "step_length"];
 

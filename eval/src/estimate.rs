@@ -95,6 +95,47 @@ impl Estimate {
     }
 }
 
+impl Estimate {
+    /// Makes a per-step trajectory stand still through its pauses: where two steps are more
+    /// than `standstill_s` apart, the earlier position is held until one step period (the
+    /// median interval of the steps that are not pauses) before the later step, which is then
+    /// walked in that time instead of over the whole pause. Interpolating across a 20 s pause
+    /// would move the walker while they stood. TUM estimates (poses at any rate) and
+    /// `standstill_s <= 0` are left as they are. Returns the number of pauses.
+    pub fn hold_standstills(&mut self, standstill_s: f64) -> usize {
+        if self.format != EstimateFormat::TrajectoryCsv || standstill_s <= 0.0 {
+            return 0;
+        }
+        let mut walking: Vec<f64> = self
+            .points
+            .windows(2)
+            .map(|w| w[1].t - w[0].t)
+            .filter(|dt| *dt <= standstill_s)
+            .collect();
+        walking.sort_by(f64::total_cmp);
+        let step_period = walking
+            .get(walking.len() / 2)
+            .copied()
+            .unwrap_or(standstill_s);
+        let mut points = Vec::with_capacity(self.points.len());
+        let mut pauses = 0;
+        for (k, p) in self.points.iter().enumerate() {
+            if let Some(prev) = k.checked_sub(1).map(|i| self.points[i]) {
+                if p.t - prev.t > standstill_s {
+                    points.push(EstimatePoint {
+                        t: p.t - step_period,
+                        ..prev
+                    });
+                    pauses += 1;
+                }
+            }
+            points.push(*p);
+        }
+        self.points = points;
+        pauses
+    }
+}
+
 /// The default label of an estimate: its file stem.
 pub fn default_label(path: &Path) -> String {
     path.file_stem()
@@ -161,6 +202,42 @@ pub fn load_estimate(path: &Path, label: Option<String>) -> Result<Estimate> {
 #[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 mod tests {
     use super::*;
+
+    fn steps_at(times: &[f64]) -> Vec<Step> {
+        times
+            .iter()
+            .enumerate()
+            .map(|(k, &t)| Step {
+                t,
+                step: k,
+                x: 0.5 * k as f64,
+                y: 0.0,
+                heading: 0.0,
+                step_length: 0.5,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_pause_is_held_until_one_step_period_before_the_next_step() {
+        let steps = steps_at(&[1.0, 1.6, 2.2, 22.2, 22.8]);
+        let mut e = Estimate::from_steps("e".into(), Path::new("e"), &steps);
+        assert_eq!(e.hold_standstills(1.5), 1);
+        let t: Vec<f64> = e.points.iter().map(|p| p.t).collect();
+        assert_eq!(t.len(), 6);
+        // Median walking interval 0.6 s: held at step 2's position until 21.6 s.
+        assert!((t[3] - 21.6).abs() < 1e-9, "{t:?}");
+        assert_eq!(e.points[3].position, e.points[2].position);
+        assert_eq!(e.points[3].step, 2);
+        assert_eq!(e.points[4].t, 22.2);
+        // Nothing to do without a pause, for TUM, or when switched off.
+        let mut e = Estimate::from_steps("e".into(), Path::new("e"), &steps);
+        assert_eq!(e.hold_standstills(0.0), 0);
+        assert_eq!(e.hold_standstills(30.0), 0);
+        assert_eq!(e.points.len(), 5);
+        e.format = EstimateFormat::Tum;
+        assert_eq!(e.hold_standstills(1.5), 0);
+    }
 
     #[test]
     fn reads_both_formats_with_default_label() {

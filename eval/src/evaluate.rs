@@ -1,7 +1,8 @@
 //! The evaluation of estimates against a reference: time offset, association, alignment,
 //! errors and statistics, loop error, and the per-step errors plotted against detected steps.
 //!
-//! Per estimate: its times are shifted by `time_offset_s` into the reference clock (and, for a
+//! Per estimate: a per-step trajectory first stands still through its pauses
+//! ([`Estimate::hold_standstills`], `standstill_s`); its times are shifted by `time_offset_s` into the reference clock (and, for a
 //! phone held `phone_ahead_m` in front of a walker whose body the reference follows, its points
 //! moved back along its motion, [`walker_positions`]); pairs are
 //! formed by [`associate`]; the alignment is fitted on those pairs (or on the start for
@@ -14,6 +15,7 @@
 //! every estimate time; for marker references, the error at each marker, with the step count
 //! there.
 
+use reloc_pdr_core::trajectory::STANDSTILL_S;
 use serde::{Deserialize, Serialize};
 
 use crate::align::{fit_alignment, AlignMode, Similarity};
@@ -51,6 +53,9 @@ pub struct EvalConfig {
     /// the walker's body (marker points): each estimate point is moved back by it along the
     /// estimate's direction of motion first ([`walker_positions`]), metres; 0 = compare as given.
     pub phone_ahead_m: f64,
+    /// Per-step estimates stand still where two steps are more than this apart
+    /// ([`Estimate::hold_standstills`]), seconds; 0 = interpolate across pauses.
+    pub standstill_s: f64,
 }
 
 impl Default for EvalConfig {
@@ -63,6 +68,7 @@ impl Default for EvalConfig {
             time_offset_s: 0.0,
             errors: ErrorDims::Horizontal,
             phone_ahead_m: 0.0,
+            standstill_s: STANDSTILL_S,
         }
     }
 }
@@ -92,6 +98,12 @@ impl EvalConfig {
             return Err(EvalError::Config(format!(
                 "phone_ahead_m = {} must be >= 0",
                 self.phone_ahead_m
+            )));
+        }
+        if !(self.standstill_s.is_finite() && self.standstill_s >= 0.0) {
+            return Err(EvalError::Config(format!(
+                "standstill_s = {} must be >= 0",
+                self.standstill_s
             )));
         }
         Ok(())
@@ -203,7 +215,9 @@ fn evaluate_one(
             message: "the estimate has no points".into(),
         });
     }
-    let timed: Vec<EstimatePoint> = estimate
+    let mut held = estimate.clone();
+    held.hold_standstills(cfg.standstill_s);
+    let timed: Vec<EstimatePoint> = held
         .points
         .iter()
         .map(|p| EstimatePoint {

@@ -71,6 +71,7 @@ pub fn metrics_json(ev: &Evaluation) -> Value {
         "max_time_diff_s": ev.config.max_time_diff_s,
         "end_hold_s": ev.config.end_hold_s,
         "time_offset_s": ev.config.time_offset_s,
+        "standstill_s": ev.config.standstill_s,
         "errors": ev.config.errors.name(),
         "reference": {
             "path": r.source.display().to_string(),
@@ -148,6 +149,12 @@ fn notes(ev: &Evaluation) -> Vec<String> {
         n.push(format!(
             "Estimates taken as a phone held {} m ahead of the walker: moved back by that along their motion before comparing.",
             ev.config.phone_ahead_m
+        ));
+    }
+    if ev.config.standstill_s > 0.0 {
+        n.push(format!(
+            "Per-step estimates stand still through pauses longer than {} s: the position is held until one step period before the next step.",
+            ev.config.standstill_s
         ));
     }
     if ev.config.align != crate::align::AlignMode::None {

@@ -84,6 +84,14 @@ pub struct FusionConfig {
     pub heading_sigma_along_m: f64,
     /// Heading model: PDR cross-track sigma per step, metres.
     pub heading_sigma_cross_m: f64,
+    /// Heading model: two steps further apart in time than this have a standstill between
+    /// them, seconds.
+    pub standstill_s: f64,
+    /// Heading model: along-track sigma of the steps at the ends of a walking bout (the last
+    /// step before a standstill and the first one after it), metres. Weinberg's length does not
+    /// hold there: the body moves part of a step, or nothing when the step is the weight shift
+    /// of setting off.
+    pub bout_end_sigma_m: f64,
     /// Heading model: random-walk sigma of the heading offset per step, radians.
     pub offset_sigma_rad: f64,
     /// Heading model: walking-direction sigma of a fix at `fix_reference_inliers`, radians.
@@ -166,6 +174,8 @@ impl Default for FusionConfig {
             pdr_sigma_cross_m: 0.25,
             heading_sigma_along_m: 0.1,
             heading_sigma_cross_m: 0.1,
+            standstill_s: crate::trajectory::STANDSTILL_S,
+            bout_end_sigma_m: BOUT_END_SIGMA_M,
             offset_sigma_rad: 0.005,
             yaw_sigma_rad: 0.1,
             use_fix_yaw: true,
@@ -206,6 +216,8 @@ impl FusionConfig {
             ("pdr_sigma_cross_m", self.pdr_sigma_cross_m),
             ("heading_sigma_along_m", self.heading_sigma_along_m),
             ("heading_sigma_cross_m", self.heading_sigma_cross_m),
+            ("standstill_s", self.standstill_s),
+            ("bout_end_sigma_m", self.bout_end_sigma_m),
             ("offset_sigma_rad", self.offset_sigma_rad),
             ("yaw_sigma_rad", self.yaw_sigma_rad),
             ("dw_half_weight_inliers", self.dw_half_weight_inliers),
@@ -325,6 +337,9 @@ pub const GEOMETRY_SIGMA_SCALE: f64 = 5.0;
 
 /// Default [`FusionConfig::map_sigma_m`], metres (see [`GEOMETRY_SIGMA_SCALE`]).
 pub const MAP_SIGMA_M: f64 = 0.04;
+
+/// Default [`FusionConfig::bout_end_sigma_m`], metres: half a step.
+pub const BOUT_END_SIGMA_M: f64 = 0.3;
 
 /// Name of the fusion table in the TOML config.
 pub const FUSION_SECTION: &str = "fusion";

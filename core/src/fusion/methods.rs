@@ -406,6 +406,11 @@ impl MethodRunner {
         let j = self.steps.len() - 1;
         let d = self.increment(j, theta);
         let heading = self.map_heading(j, theta);
+        // A standstill before this step makes the previous one the end of a bout.
+        let bout_ended = (j >= 2 && is_bout_end(&self.config, &self.steps, j)).then(|| {
+            let previous = self.map_heading(j - 1, theta);
+            heading_step(&self.config, &self.steps, j - 1, previous)
+        });
         match &mut self.backend {
             Backend::Pdr | Backend::Dw => {
                 let last = self.positions[j - 1];
@@ -428,6 +433,9 @@ impl MethodRunner {
             }
             Backend::Heading(s) => {
                 s.push(heading_step(&self.config, &self.steps, j, heading))?;
+                if let Some(previous) = bout_ended {
+                    s.replace_between(j - 1, previous)?;
+                }
             }
         }
         Ok(())
@@ -772,14 +780,26 @@ fn heading_step(config: &FusionConfig, steps: &[Step], j: usize, heading: f64) -
     let dt = j
         .checked_sub(1)
         .map_or(0.0, |i| (steps[j].t - steps[i].t).max(0.0));
+    let sigma_along = if is_bout_end(config, steps, j) {
+        config.heading_sigma_along_m.max(config.bout_end_sigma_m)
+    } else {
+        config.heading_sigma_along_m
+    };
     HeadingStep {
         length: steps[j].step_length,
         heading,
         dt,
         sigma_rate: config.rate_sigma_per_step,
-        sigma_along: config.heading_sigma_along_m,
+        sigma_along,
         sigma_cross: config.heading_sigma_cross_m,
         sigma_offset: config.offset_sigma_rad,
         sigma_scale: config.scale_sigma_per_step,
     }
+}
+
+/// True when step `j` ends or starts a walking bout: a standstill (see
+/// [`FusionConfig::standstill_s`]) follows it among the steps known so far, or precedes it.
+fn is_bout_end(config: &FusionConfig, steps: &[Step], j: usize) -> bool {
+    let gap = |a: usize, b: usize| steps[b].t - steps[a].t > config.standstill_s;
+    (j >= 1 && gap(j - 1, j)) || (j + 1 < steps.len() && gap(j, j + 1))
 }

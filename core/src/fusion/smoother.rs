@@ -245,6 +245,24 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
         Ok(last + 1)
     }
 
+    /// Replaces the between factor that links state `node - 1` to state `node` (a factor whose
+    /// noise is known better only later); the chain is re-eliminated from `node - 1` at the next
+    /// update.
+    ///
+    /// # Errors
+    /// When `node` is 0 or does not exist.
+    pub fn replace_between(&mut self, node: usize, between: B) -> Result<()> {
+        if node == 0 || node >= self.nodes.len() {
+            return Err(graph_error(format!(
+                "no between factor into state {node} ({} states)",
+                self.nodes.len()
+            )));
+        }
+        self.nodes[node].between = Some(between);
+        self.dirty = self.dirty.min(node - 1);
+        Ok(())
+    }
+
     /// Adds a unary factor on state `node`, starting with the weight of the configured
     /// [`NewFactorWeight`].
     ///
@@ -602,6 +620,46 @@ mod tests {
         let e = s.update().unwrap_err().to_string();
         assert!(e.contains("not determined"), "{e}");
         assert!(s.add_unary(5, fix(0.0, 0.0, 1.0, Kernel::NONE)).is_err());
+    }
+
+    /// Replacing a between factor already eliminated gives the chain built with it from the
+    /// start, and a missing factor is an error.
+    #[test]
+    fn replaced_between_equals_the_chain_built_with_it() {
+        let tight = Translation {
+            d: [1.0, 0.0],
+            sigma: [0.1, 0.1],
+        };
+        let loose = Translation {
+            sigma: [0.5, 0.5],
+            ..tight
+        };
+        let build = |second: Translation| {
+            let mut s: ChainSmoother<2, PositionFix, Translation> =
+                ChainSmoother::new(SmootherConfig::default()).unwrap();
+            s.push_first(SVector::<f64, 2>::zeros()).unwrap();
+            s.add_unary(0, fix(0.0, 0.0, 0.1, Kernel::NONE)).unwrap();
+            s.push(tight).unwrap();
+            s.push(second).unwrap();
+            s.update().unwrap();
+            s.push(tight).unwrap();
+            s.add_unary(3, fix(2.4, 0.0, 0.1, Kernel::NONE)).unwrap();
+            s.update().unwrap();
+            s
+        };
+        let mut replaced = build(tight);
+        let reference = build(loose);
+        assert!((replaced.estimate(2)[0] - reference.estimate(2)[0]).abs() > 0.05);
+        replaced.replace_between(2, loose).unwrap();
+        replaced.update().unwrap();
+        for k in 0..4 {
+            assert!(
+                (replaced.estimate(k) - reference.estimate(k)).norm() < 1e-9,
+                "state {k}"
+            );
+        }
+        assert!(replaced.replace_between(0, loose).is_err());
+        assert!(replaced.replace_between(4, loose).is_err());
     }
 
     /// A new step without a fix costs one elimination and one solve (the wildfire stops at once).

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use clap::ValueEnum;
+use reloc_pdr_core::trajectory::STANDSTILL_S;
 use reloc_pdr_eval::align::AlignMode;
 use reloc_pdr_eval::associate::{Association, DEFAULT_END_HOLD_S, EVO_DEFAULT_MAX_TIME_DIFF_S};
 use reloc_pdr_eval::estimate::load_estimate;
@@ -112,6 +113,11 @@ pub struct Args {
     /// their direction of motion before comparing, metres.
     #[arg(long, default_value_t = 0.0)]
     phone_ahead: f64,
+    /// A per-step trajectory (CSV) stands still where two steps are more than this apart: the
+    /// position is held until one step period before the later step, seconds (0: interpolate
+    /// across the pause).
+    #[arg(long, default_value_t = STANDSTILL_S)]
+    standstill: f64,
     /// Output directory.
     #[arg(long)]
     out: PathBuf,
@@ -173,6 +179,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
             ErrorsArg::Full3d => ErrorDims::Full3d,
         },
         phone_ahead_m: args.phone_ahead,
+        standstill_s: args.standstill,
     };
     let ev = evaluate(&reference, &estimates, &cfg)?;
     report::write_reports(&ev, &args.out)?;
