@@ -86,8 +86,9 @@ impl RenderSettings {
     }
 }
 
-/// Linear radiance image with each pixel's world point (None for the sky).
-#[derive(Debug, Clone)]
+/// Linear radiance image with each pixel's world point (None for the sky); reused from frame to
+/// frame.
+#[derive(Debug, Clone, Default)]
 pub struct LinearImage {
     /// Width, pixels.
     pub width: usize,
@@ -95,8 +96,15 @@ pub struct LinearImage {
     pub height: usize,
     /// Row-major linear RGB.
     pub rgb: Vec<[f64; 3]>,
-    /// World point seen through the pixel centre and whether it is static geometry.
-    pub points: Vec<Option<(Point3<f64>, bool)>>,
+    /// World point seen through the pixel centre.
+    pub points: Vec<Option<Point3<f64>>>,
+}
+
+/// Image buffers of one rendering thread, reused from frame to frame.
+#[derive(Debug, Clone, Default)]
+pub struct RenderBuffers {
+    sharp: LinearImage,
+    blurred: Vec<[f64; 3]>,
 }
 
 fn shade(scene: &Scene, hit: &Hit, p: &Point3<f64>, lighting: &Lighting) -> [f64; 3] {
@@ -131,13 +139,14 @@ fn shade(scene: &Scene, hit: &Hit, p: &Point3<f64>, lighting: &Lighting) -> [f64
     c
 }
 
-/// Renders the sharp linear image seen by `world_from_cam` at scene time `time`.
+/// Renders the sharp linear image seen by `world_from_cam` at scene time `time` into `img`.
 pub fn render_linear(
     scene: &Scene,
     settings: &RenderSettings,
     world_from_cam: &Isometry3<f64>,
     time: f64,
-) -> LinearImage {
+    img: &mut LinearImage,
+) {
     let k = &settings.intrinsics;
     let (w, h) = (k.width as usize, k.height as usize);
     let o = Point3::from(world_from_cam.translation.vector);
@@ -154,15 +163,16 @@ pub fn render_linear(
         })
         .collect();
     let ss = settings.supersample.max(1) as usize;
-    let mut rgb = vec![[0.0; 3]; w * h];
-    let mut points = vec![None; w * h];
+    img.width = w;
+    img.height = h;
+    // Every pixel is written below.
+    img.rgb.resize(w * h, [0.0; 3]);
+    img.points.resize(w * h, None);
+    let (rgb, points) = (&mut img.rgb, &mut img.points);
     let trace = |d: &Vector3<f64>| match scene.cast(&o, d, MAX_RAY_M, &occluders) {
         Some(hit) => {
             let p = o + d * hit.t;
-            (
-                shade(scene, &hit, &p, &settings.lighting),
-                Some((p, hit.is_static)),
-            )
+            (shade(scene, &hit, &p, &settings.lighting), Some(p))
         }
         None => (settings.lighting.sky, None),
     };
@@ -190,40 +200,41 @@ pub fn render_linear(
             rgb[y * w + x] = [acc[0] / n, acc[1] / n, acc[2] / n];
         }
     }
-    LinearImage {
-        width: w,
-        height: h,
-        rgb,
-        points,
-    }
 }
 
+/// The sharp image at pixel position (x, y), bilinear between pixel centres, clamped to the
+/// image.
 fn bilinear(img: &LinearImage, x: f64, y: f64) -> [f64; 3] {
     let (fx, fy) = (
         (x - 0.5).clamp(0.0, (img.width - 1) as f64),
         (y - 0.5).clamp(0.0, (img.height - 1) as f64),
     );
-    let (x0, y0) = (fx.floor() as usize, fy.floor() as usize);
+    // Truncation is the floor here: fx, fy are not negative (NaN gives 0 either way).
+    let (x0, y0) = (fx as usize, fy as usize);
     let (x1, y1) = ((x0 + 1).min(img.width - 1), (y0 + 1).min(img.height - 1));
     let (ax, ay) = (fx - x0 as f64, fy - y0 as f64);
-    let p = |xi: usize, yi: usize| img.rgb[yi * img.width + xi];
+    let (row0, row1) = (y0 * img.width, y1 * img.width);
+    let (p00, p10) = (img.rgb[row0 + x0], img.rgb[row0 + x1]);
+    let (p01, p11) = (img.rgb[row1 + x0], img.rgb[row1 + x1]);
     let mut out = [0.0; 3];
     for (k, o) in out.iter_mut().enumerate() {
-        let top = p(x0, y0)[k] * (1.0 - ax) + p(x1, y0)[k] * ax;
-        let bottom = p(x0, y1)[k] * (1.0 - ax) + p(x1, y1)[k] * ax;
+        let top = p00[k] * (1.0 - ax) + p10[k] * ax;
+        let bottom = p01[k] * (1.0 - ax) + p11[k] * ax;
         *o = top * (1.0 - ay) + bottom * ay;
     }
     out
 }
 
-/// Applies motion blur: `start` and `end` are the camera poses at the exposure's ends.
+/// Applies motion blur to `img` into `out`: `start` and `end` are the camera poses at the
+/// exposure's ends.
 pub fn motion_blur(
     img: &LinearImage,
     settings: &RenderSettings,
     world_from_cam: &Isometry3<f64>,
     start: &Isometry3<f64>,
     end: &Isometry3<f64>,
-) -> LinearImage {
+    out: &mut Vec<[f64; 3]>,
+) {
     let k = &settings.intrinsics;
     let (start_inv, end_inv) = (start.inverse(), end.inverse());
     // Rotations from this camera's frame into the exposure's end cameras (sky pixels).
@@ -231,12 +242,13 @@ pub fn motion_blur(
         (start_inv.rotation * world_from_cam.rotation).to_rotation_matrix(),
         (end_inv.rotation * world_from_cam.rotation).to_rotation_matrix(),
     );
-    let mut out = img.clone();
+    out.clear();
+    out.extend_from_slice(&img.rgb);
     for y in 0..img.height {
         for x in 0..img.width {
             let i = y * img.width + x;
             let (pa, pb) = match img.points[i] {
-                Some((p, _)) => (
+                Some(p) => (
                     k.project(&(start_inv * p).coords),
                     k.project(&(end_inv * p).coords),
                 ),
@@ -271,37 +283,40 @@ pub fn motion_blur(
                     acc[k] += c[k];
                 }
             }
-            out.rgb[i] = [acc[0] / n as f64, acc[1] / n as f64, acc[2] / n as f64];
+            out[i] = [acc[0] / n as f64, acc[1] / n as f64, acc[2] / n as f64];
         }
     }
-    out
 }
 
-/// Exposure, vignetting, gamma and sensor noise: the 8-bit image the phone would store.
-pub fn develop(img: &LinearImage, settings: &RenderSettings, noise_seed: u64) -> RgbImage {
+/// Exposure, vignetting, gamma and sensor noise of the `width` x `height` linear image `rgb`:
+/// the 8-bit image the phone would store.
+pub fn develop(
+    rgb: &[[f64; 3]],
+    width: usize,
+    height: usize,
+    settings: &RenderSettings,
+    noise_seed: u64,
+) -> RgbImage {
     let lighting = &settings.lighting;
     let mut rng = ChaCha8Rng::seed_from_u64(noise_seed);
-    let (w, h) = (img.width, img.height);
+    let (w, h) = (width, height);
     let (hx, hy) = (w as f64 / 2.0, h as f64 / 2.0);
     let r_max2 = hx * hx + hy * hy;
-    let mut out = RgbImage::new(w as u32, h as u32);
-    for y in 0..h {
-        for x in 0..w {
+    let mut bytes = Vec::with_capacity(w * h * 3);
+    for (y, row) in rgb.chunks_exact(w).take(h).enumerate() {
+        for (x, c) in row.iter().enumerate() {
             let (dx, dy) = (x as f64 + 0.5 - hx, y as f64 + 0.5 - hy);
             let vig = 1.0 - lighting.vignetting * (dx * dx + dy * dy) / r_max2;
-            let c = img.rgb[y * w + x];
-            let mut px = [0u8; 3];
-            for k in 0..3 {
-                let linear = (c[k] * lighting.exposure_gain * vig).clamp(0.0, 1.0);
+            for &ck in c {
+                let linear = (ck * lighting.exposure_gain * vig).clamp(0.0, 1.0);
                 let level = settings.level(linear);
                 let sigma = (lighting.read_noise.powi(2) + lighting.shot_noise * level).sqrt();
                 let z: f64 = StandardNormal.sample(&mut rng);
-                px[k] = (level + sigma * z).round().clamp(0.0, 255.0) as u8;
+                bytes.push((level + sigma * z).round().clamp(0.0, 255.0) as u8);
             }
-            out.put_pixel(x as u32, y as u32, image::Rgb(px));
         }
     }
-    out
+    RgbImage::from_raw(w as u32, h as u32, bytes).expect("one RGB triple per pixel")
 }
 
 /// Renders the final image of a camera at `time` (the exposure midpoint) whose pose over the
@@ -314,20 +329,24 @@ pub fn render_image(
     time: f64,
     exposure_s: f64,
     noise_seed: u64,
+    buffers: &mut RenderBuffers,
 ) -> RgbImage {
     let world_from_cam = pose_at(time);
-    let sharp = render_linear(scene, settings, &world_from_cam, time);
+    let RenderBuffers { sharp, blurred } = buffers;
+    render_linear(scene, settings, &world_from_cam, time, sharp);
     let half = exposure_s / 2.0;
-    let img = if half > 0.0 {
+    let rgb = if half > 0.0 {
         motion_blur(
-            &sharp,
+            sharp,
             settings,
             &world_from_cam,
             &pose_at(time - half),
             &pose_at(time + half),
-        )
+            blurred,
+        );
+        blurred
     } else {
-        sharp
+        &sharp.rgb
     };
-    develop(&img, settings, noise_seed)
+    develop(rgb, sharp.width, sharp.height, settings, noise_seed)
 }

@@ -35,7 +35,7 @@ use super::mapping::{MappingFrame, MappingPath};
 use super::output::{
     write_images_csv, write_markers_csv, write_png, write_poses_tum, write_steps_csv, MarkerPass,
 };
-use super::render::{render_image, RenderSettings};
+use super::render::{render_image, RenderBuffers, RenderSettings};
 use super::seeds::{stream_seed, Stream};
 use super::tags::write_tags_csv;
 use super::walk::{simulate_walk, Walk};
@@ -398,14 +398,18 @@ fn render_all(
         noise_seed,
     } = shots;
     progress.start(stage, times.len());
-    times.par_iter().enumerate().try_for_each(|(i, &t)| {
-        let seed = noise_seed.wrapping_add((i as u64).wrapping_mul(0x6A09_E667_F3BC_C909));
-        let exposure = exposures.map_or(settings.lighting.exposure_time_s, |e| e[i]);
-        let img = render_image(&built.scene, settings, &|s| pose_at(s), t, exposure, seed);
-        write_png(&dir.join(image_name(i)), &img)?;
-        progress.advance();
-        Ok(())
-    })
+    times
+        .par_iter()
+        .enumerate()
+        .try_for_each_init(RenderBuffers::default, |buffers, (i, &t)| {
+            let seed = noise_seed.wrapping_add((i as u64).wrapping_mul(0x6A09_E667_F3BC_C909));
+            let exposure = exposures.map_or(settings.lighting.exposure_time_s, |e| e[i]);
+            let pose = |s| pose_at(s);
+            let img = render_image(&built.scene, settings, &pose, t, exposure, seed, buffers);
+            write_png(&dir.join(image_name(i)), &img)?;
+            progress.advance();
+            Ok(())
+        })
 }
 
 /// Generates the scenario `world` into `options.out`.
