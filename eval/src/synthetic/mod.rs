@@ -19,6 +19,7 @@ pub mod colmap_export;
 pub mod mapping;
 pub mod output;
 pub mod render;
+mod rounding;
 pub mod scenario;
 pub mod scene;
 pub mod seeds;

@@ -22,6 +22,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::camera::Intrinsics;
+use super::rounding::round_to_u8;
 use super::scene::{Hit, Scene};
 use super::world::Lighting;
 
@@ -312,7 +313,7 @@ pub fn develop(
                 let level = settings.level(linear);
                 let sigma = (lighting.read_noise.powi(2) + lighting.shot_noise * level).sqrt();
                 let z: f64 = StandardNormal.sample(&mut rng);
-                bytes.push((level + sigma * z).round().clamp(0.0, 255.0) as u8);
+                bytes.push(round_to_u8(level + sigma * z));
             }
         }
     }

@@ -8,6 +8,7 @@
 
 use nalgebra::{Point3, Vector3};
 
+use super::rounding::floor;
 use super::texture::Texture;
 
 /// Edge of a grid cell, metres.
@@ -269,14 +270,17 @@ struct Grid {
 }
 
 impl Grid {
+    /// Cell index along `axis` (0: x, 1: y) of coordinate `v`, clamped to the grid.
+    fn cell(&self, v: f64, axis: usize) -> usize {
+        (floor((v - self.min[axis]) / CELL_M).max(0.0) as usize).min(self.dims[axis] - 1)
+    }
+
     fn cell_range(&self, b: [f64; 4]) -> (usize, usize, usize, usize) {
-        let c =
-            |v: f64, m: f64, n: usize| (((v - m) / CELL_M).floor().max(0.0) as usize).min(n - 1);
         (
-            c(b[0], self.min[0], self.dims[0]),
-            c(b[1], self.min[1], self.dims[1]),
-            c(b[2], self.min[0], self.dims[0]),
-            c(b[3], self.min[1], self.dims[1]),
+            self.cell(b[0], 0),
+            self.cell(b[1], 1),
+            self.cell(b[2], 0),
+            self.cell(b[3], 1),
         )
     }
 }
@@ -347,7 +351,7 @@ impl Scene {
 
     /// Lamps whose range may cover the horizontal position of `p`.
     pub fn lamps_near(&self, p: &Point3<f64>) -> impl Iterator<Item = &Lamp> {
-        let (x, y, _, _) = self.grid.cell_range([p.x, p.y, p.x, p.y]);
+        let (x, y) = (self.grid.cell(p.x, 0), self.grid.cell(p.y, 1));
         self.grid.lamp_cells[y * self.grid.dims[0] + x]
             .iter()
             .map(move |&i| &self.lamps[i as usize])
@@ -508,9 +512,7 @@ impl Scene {
         let mut t_next = [f64::INFINITY; 2];
         let mut t_delta = [f64::INFINITY; 2];
         for k in 0..2 {
-            let c = ((p[k] - g.min[k]) / CELL_M)
-                .floor()
-                .clamp(0.0, (g.dims[k] - 1) as f64);
+            let c = floor((p[k] - g.min[k]) / CELL_M).clamp(0.0, (g.dims[k] - 1) as f64);
             cell[k] = c as usize;
             if d[k] > 1e-12 {
                 step[k] = 1;

@@ -13,6 +13,7 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::rounding::floor;
 use super::world::MaterialSpec;
 
 /// Edge of the square tiling textures, texels.
@@ -108,7 +109,7 @@ impl Texture {
             return unpack(self.texels[yi * self.width + xi]);
         }
         let (fx, fy) = (x - 0.5, y - 0.5);
-        let (x0, y0) = (fx.floor(), fy.floor());
+        let (x0, y0) = (floor(fx), floor(fy));
         let (ax, ay) = (fx - x0, fy - y0);
         let wrap = |i: f64, n: usize| -> usize {
             match self.mapping {
@@ -185,7 +186,7 @@ fn value_noise(x: f64, y: f64, period: i64, seed: u64) -> f64 {
 
 /// Non-periodic value noise in [0, 1) on a unit lattice (smoothstep interpolation).
 fn value_noise_free(x: f64, y: f64, seed: u64) -> f64 {
-    let (x0, y0) = (x.floor(), y.floor());
+    let (x0, y0) = (floor(x), floor(y));
     let (fx, fy) = (x - x0, y - y0);
     let s = |t: f64| t * t * (3.0 - 2.0 * t);
     let (sx, sy) = (s(fx), s(fy));
