@@ -265,6 +265,7 @@ pub struct Scene {
 struct Grid {
     min: [f64; 2],
     dims: [usize; 2],
+    /// Indices of the primitives overlapping each cell, ascending.
     cells: Vec<Vec<u32>>,
     lamp_cells: Vec<Vec<u32>>,
 }
@@ -424,15 +425,24 @@ impl Scene {
         }
     }
 
+    /// Tests the primitives of `cell` except those also listed in `tested` (the previous cell
+    /// of the ray: a repeated test gives the same `t` and cannot beat the best hit, so skipping
+    /// it leaves the result unchanged). Both lists ascend.
     fn test_cell(
         &self,
-        cell: usize,
+        cell: &[u32],
+        tested: &[u32],
         o: &Point3<f64>,
         d: &Vector3<f64>,
         best_t: &mut f64,
         best: &mut Option<Hit>,
     ) {
-        for &i in &self.grid.cells[cell] {
+        let mut tested = tested.iter().copied().peekable();
+        for &i in cell {
+            while tested.next_if(|&j| j < i).is_some() {}
+            if tested.next_if_eq(&i).is_some() {
+                continue;
+            }
             match &self.prims[i as usize] {
                 Prim::Quad(q) => {
                     if let Some((t, a, b)) = q.intersect(o, d, *best_t) {
@@ -524,8 +534,11 @@ impl Scene {
                 t_next[k] = (g.min[k] + c * CELL_M - o[k]) / d[k];
             }
         }
+        let mut tested: &[u32] = &[];
         loop {
-            self.test_cell(cell[1] * g.dims[0] + cell[0], o, d, best_t, best);
+            let prims = &g.cells[cell[1] * g.dims[0] + cell[0]];
+            self.test_cell(prims, tested, o, d, best_t, best);
+            tested = prims;
             let k = if t_next[0] < t_next[1] { 0 } else { 1 };
             if *best_t <= t_next[k] || t_next[k] > t1 || step[k] == 0 {
                 return;
