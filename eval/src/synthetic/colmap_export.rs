@@ -39,7 +39,7 @@ use reloc_pdr_core::geometry::Similarity;
 
 use super::camera::Intrinsics;
 use super::mapping::MappingFrame;
-use super::scene::{Quad, Scene};
+use super::scene::{Occluder, Scene};
 use super::world::MappingSpec;
 
 /// Smallest random scale of the COLMAP frame.
@@ -118,7 +118,7 @@ struct Candidate {
 fn visible(
     scene: &Scene,
     frame: &MappingFrame,
-    occluders: &[Quad],
+    occluders: &[Occluder],
     k: &Intrinsics,
     x: &Point3<f64>,
 ) -> Option<[f64; 2]> {
@@ -138,7 +138,7 @@ fn visible(
 fn candidates_of(
     scene: &Scene,
     frames: &[MappingFrame],
-    occluders_of: &[Vec<Quad>],
+    occluders_of: &[Vec<Occluder>],
     i: usize,
     k: &Intrinsics,
     per_image: usize,
@@ -335,9 +335,9 @@ pub fn export_mapping(
             },
         );
     }
-    let occluders_of: Vec<Vec<Quad>> = frames
+    let occluders_of: Vec<Vec<Occluder>> = frames
         .iter()
-        .map(|f| scene.occluder_quads(Some(f.t)))
+        .map(|f| scene.occluders_at(Some(f.t)))
         .collect();
     let per_frame: Vec<Vec<Candidate>> = (0..frames.len())
         .into_par_iter()

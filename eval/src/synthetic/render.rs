@@ -155,14 +155,13 @@ pub fn render_linear(
     let forward = rot * Vector3::z();
     // Occluders in range and not behind the camera (their faces are within a few metres of
     // the box origin corner).
-    let occluders: Vec<_> = scene
-        .occluder_quads(Some(time))
-        .into_iter()
-        .filter(|q| {
+    let mut occluders = scene.occluders_at(Some(time));
+    for occluder in &mut occluders {
+        occluder.quads.retain(|q| {
             let rel = q.origin - o;
             rel.norm() < OCCLUDER_RANGE_M && rel.dot(&forward) > -OCCLUDER_BEHIND_M
-        })
-        .collect();
+        });
+    }
     let ss = settings.supersample.max(1) as usize;
     img.width = w;
     img.height = h;

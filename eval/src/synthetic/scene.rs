@@ -228,6 +228,29 @@ pub fn box_quads(
     ]
 }
 
+/// Clearance added to an occluder's bounding sphere, metres: far above the rounding errors of
+/// the ray-quad test, so a ray missing the sphere cannot hit a face.
+const OCCLUDER_BOUND_MARGIN_M: f64 = 1e-3;
+
+/// The faces of a moving box at one time, with a sphere enclosing the box.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Occluder {
+    /// Faces of the box (see [`box_quads`]); callers may drop some (out of range).
+    pub quads: Vec<Quad>,
+    centre: Point3<f64>,
+    radius: f64,
+}
+
+impl Occluder {
+    /// False if the unit ray `o + t d`, `0 < t < t_max`, misses the bounding sphere.
+    fn may_be_hit(&self, o: &Point3<f64>, d: &Vector3<f64>, t_max: f64) -> bool {
+        let oc = self.centre - o;
+        let b = oc.dot(d);
+        let r2 = self.radius * self.radius;
+        b > -self.radius && b - self.radius < t_max && oc.norm_squared() - b * b <= r2
+    }
+}
+
 /// A ray hit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Hit {
@@ -359,24 +382,31 @@ impl Scene {
     }
 
     /// The occluder boxes at time `t` (None: no occluders).
-    pub fn occluder_quads(&self, t: Option<f64>) -> Vec<Quad> {
+    pub fn occluders_at(&self, t: Option<f64>) -> Vec<Occluder> {
         let Some(t) = t else { return Vec::new() };
-        let mut quads = Vec::new();
-        for o in &self.occluders {
-            let (c, yaw) = o.pose_at(t);
-            quads.extend(box_quads(c, o.size, yaw, 0.0, o.texture));
-        }
-        quads
+        self.occluders
+            .iter()
+            .map(|o| {
+                let (c, yaw) = o.pose_at(t);
+                let s = o.size;
+                Occluder {
+                    quads: box_quads(c, s, yaw, 0.0, o.texture),
+                    centre: Point3::new(c[0], c[1], s[2] / 2.0),
+                    radius: (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt() / 2.0
+                        + OCCLUDER_BOUND_MARGIN_M,
+                }
+            })
+            .collect()
     }
 
     /// Nearest hit along the unit ray `o + t d`, `t < t_max`, against static geometry and the
-    /// given occluder quads.
+    /// given occluders' quads.
     pub fn cast(
         &self,
         o: &Point3<f64>,
         d: &Vector3<f64>,
         t_max: f64,
-        occluders: &[Quad],
+        occluders: &[Occluder],
     ) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         let mut best_t = t_max;
@@ -399,16 +429,21 @@ impl Scene {
                 }
             }
         }
-        for q in occluders {
-            if let Some((t, a, b)) = q.intersect(o, d, best_t) {
-                best_t = t;
-                best = Some(Hit {
-                    t,
-                    normal: facing(q.normal, d),
-                    texture: q.texture,
-                    uv: [a / q.u_len, b / q.v_len],
-                    is_static: false,
-                });
+        for occluder in occluders {
+            if !occluder.may_be_hit(o, d, best_t) {
+                continue;
+            }
+            for q in &occluder.quads {
+                if let Some((t, a, b)) = q.intersect(o, d, best_t) {
+                    best_t = t;
+                    best = Some(Hit {
+                        t,
+                        normal: facing(q.normal, d),
+                        texture: q.texture,
+                        uv: [a / q.u_len, b / q.v_len],
+                        is_static: false,
+                    });
+                }
             }
         }
         self.traverse(o, d, &mut best_t, &mut best);
