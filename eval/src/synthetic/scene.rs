@@ -67,7 +67,16 @@ impl Quad {
         if denom.abs() < 1e-12 {
             return None;
         }
-        let t = (self.origin - o).dot(&self.normal) / denom;
+        let num = (self.origin - o).dot(&self.normal);
+        // Rejections without the division, each implying that the range test below fails:
+        // t <= 0 (signs differ or num is zero), or t beyond t_max by far more than rounding.
+        if (num > 0.0) != (denom > 0.0)
+            || num == 0.0
+            || num.abs() > denom.abs() * t_max * (1.0 + 1e-9)
+        {
+            return None;
+        }
+        let t = num / denom;
         if !(t > MIN_T && t < t_max) {
             return None;
         }
