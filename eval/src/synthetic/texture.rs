@@ -113,6 +113,8 @@ impl Texture {
         let (ax, ay) = (fx - x0, fy - y0);
         let wrap = |i: f64, n: usize| -> usize {
             match self.mapping {
+                // A mask is the Euclidean remainder for the common power-of-two sizes.
+                Mapping::Tiling { .. } if n.is_power_of_two() => (i as i64 as usize) & (n - 1),
                 Mapping::Tiling { .. } => (i as i64).rem_euclid(n as i64) as usize,
                 Mapping::Stretch { .. } => (i.max(0.0) as usize).min(n - 1),
             }
