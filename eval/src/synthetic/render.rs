@@ -242,6 +242,13 @@ pub fn motion_blur(
         (start_inv.rotation * world_from_cam.rotation).to_rotation_matrix(),
         (end_inv.rotation * world_from_cam.rotation).to_rotation_matrix(),
     );
+    // Sample positions s / (n - 1) along the path, per sample count n.
+    let mut fractions = [[0.0; MAX_BLUR_SAMPLES]; MAX_BLUR_SAMPLES + 1];
+    for (n, row) in fractions.iter_mut().enumerate().skip(2) {
+        for (s, f) in row.iter_mut().take(n).enumerate() {
+            *f = s as f64 / (n - 1) as f64;
+        }
+    }
     out.clear();
     out.extend_from_slice(&img.rgb);
     for y in 0..img.height {
@@ -272,8 +279,7 @@ pub fn motion_blur(
             let (cx, cy) = ((pa[0] + pb[0]) / 2.0, (pa[1] + pb[1]) / 2.0);
             let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
             let mut acc = [0.0; 3];
-            for s in 0..n {
-                let f = s as f64 / (n - 1) as f64;
+            for &f in &fractions[n][..n] {
                 let (sx, sy) = (
                     pa[0] + (pb[0] - pa[0]) * f - cx + px,
                     pa[1] + (pb[1] - pa[1]) * f - cy + py,
