@@ -308,17 +308,18 @@ pub fn develop(
     let (w, h) = (width, height);
     let (hx, hy) = (w as f64 / 2.0, h as f64 / 2.0);
     let r_max2 = hx * hx + hy * hy;
-    let mut bytes = Vec::with_capacity(w * h * 3);
-    for (y, row) in rgb.chunks_exact(w).take(h).enumerate() {
-        for (x, c) in row.iter().enumerate() {
+    let mut bytes = vec![0u8; w * h * 3];
+    let rows = rgb.chunks_exact(w).zip(bytes.chunks_exact_mut(w * 3));
+    for (y, (row, out)) in rows.take(h).enumerate() {
+        for (x, (c, px)) in row.iter().zip(out.chunks_exact_mut(3)).enumerate() {
             let (dx, dy) = (x as f64 + 0.5 - hx, y as f64 + 0.5 - hy);
             let vig = 1.0 - lighting.vignetting * (dx * dx + dy * dy) / r_max2;
-            for &ck in c {
+            for (&ck, byte) in c.iter().zip(px) {
                 let linear = (ck * lighting.exposure_gain * vig).clamp(0.0, 1.0);
                 let level = settings.level(linear);
                 let sigma = (lighting.read_noise.powi(2) + lighting.shot_noise * level).sqrt();
                 let z: f64 = StandardNormal.sample(&mut rng);
-                bytes.push(round_to_u8(level + sigma * z));
+                *byte = round_to_u8(level + sigma * z);
             }
         }
     }

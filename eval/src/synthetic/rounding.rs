@@ -21,22 +21,14 @@ pub fn floor(x: f64) -> f64 {
     }
 }
 
-/// `x.round().clamp(0.0, 255.0) as u8`, bit for bit (NaN gives 0).
+/// `x.round().clamp(0.0, 255.0) as u8`, bit for bit (NaN gives 0), without branches.
 #[inline]
 pub fn round_to_u8(x: f64) -> u8 {
-    if !(x > 0.0) {
-        return 0;
-    }
-    if x >= 255.0 {
-        return 255;
-    }
-    let t = x as u8;
-    // The fraction `x - t` is exact; halves round away from zero.
-    if x - t as f64 >= 0.5 {
-        t + 1
-    } else {
-        t
-    }
+    // Clamping before rounding gives the same byte.
+    let c = x.clamp(0.0, 255.0);
+    let t = c as u8;
+    // The fraction `c - t` is exact; halves round away from zero.
+    t + u8::from(c - t as f64 >= 0.5)
 }
 
 #[cfg(test)]
