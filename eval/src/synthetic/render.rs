@@ -22,7 +22,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::camera::Intrinsics;
-use super::rounding::round_to_u8;
+use super::rounding::{ceil, round_to_u8};
 use super::scene::{Hit, Scene};
 use super::world::Lighting;
 
@@ -271,7 +271,7 @@ pub fn motion_blur(
                 continue;
             };
             let len = ((pb[0] - pa[0]).powi(2) + (pb[1] - pa[1]).powi(2)).sqrt();
-            let n = (len.ceil() as usize + 1).min(MAX_BLUR_SAMPLES);
+            let n = (ceil(len) as usize + 1).min(MAX_BLUR_SAMPLES);
             if n < 2 {
                 continue;
             }

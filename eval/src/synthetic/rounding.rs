@@ -1,6 +1,6 @@
-//! Floor and rounding for the renderer's inner loops, bit-identical to `f64::floor` and
-//! `f64::round` but inlined: on the baseline x86-64 target (no SSE4.1 `roundsd`) the std
-//! versions are calls into libm.
+//! Floor, ceiling and rounding for the renderer's inner loops, bit-identical to `f64::floor`,
+//! `f64::ceil` and `f64::round` but inlined: on the baseline x86-64 target (no SSE4.1
+//! `roundsd`) the std versions are calls into libm.
 
 /// Magnitude from which every `f64` is an integer (2^52).
 const ALL_INTEGERS: f64 = 4_503_599_627_370_496.0;
@@ -19,6 +19,12 @@ pub fn floor(x: f64) -> f64 {
     } else {
         t
     }
+}
+
+/// `x.ceil()`, bit for bit (including -0.0 and infinities; NaN gives NaN).
+#[inline]
+pub fn ceil(x: f64) -> f64 {
+    -floor(-x)
 }
 
 /// `x.round().clamp(0.0, 255.0) as u8`, bit for bit (NaN gives 0), without branches.
@@ -96,6 +102,17 @@ mod tests {
                 assert!(floor(x).is_nan());
             } else {
                 assert_eq!(floor(x).to_bits(), x.floor().to_bits(), "{x:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn ceil_matches_std() {
+        for x in edge_cases().into_iter().chain(random_values()) {
+            if x.is_nan() {
+                assert!(ceil(x).is_nan());
+            } else {
+                assert_eq!(ceil(x).to_bits(), x.ceil().to_bits(), "{x:e}");
             }
         }
     }
