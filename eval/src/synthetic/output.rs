@@ -13,7 +13,8 @@ use reloc_pdr_core::{Error, Result};
 
 /// Writes a PNG image atomically.
 pub fn write_png(path: &Path, img: &RgbImage) -> Result<()> {
-    let mut bytes: Vec<u8> = Vec::new();
+    // Room for the raw pixels: the encoder's output rarely needs to grow.
+    let mut bytes: Vec<u8> = Vec::with_capacity(img.as_raw().len());
     img.write_to(
         &mut std::io::Cursor::new(&mut bytes),
         image::ImageFormat::Png,

@@ -106,6 +106,14 @@ pub struct LinearImage {
 pub struct RenderBuffers {
     sharp: LinearImage,
     blurred: Vec<[f64; 3]>,
+    bytes: Vec<u8>,
+}
+
+impl RenderBuffers {
+    /// Takes back the storage of an image from [`render_image`] for the next frame.
+    pub fn recycle(&mut self, img: RgbImage) {
+        self.bytes = img.into_raw();
+    }
 }
 
 fn shade(scene: &Scene, hit: &Hit, p: &Point3<f64>, lighting: &Lighting) -> [f64; 3] {
@@ -295,20 +303,21 @@ pub fn motion_blur(
 }
 
 /// Exposure, vignetting, gamma and sensor noise of the `width` x `height` linear image `rgb`:
-/// the 8-bit image the phone would store.
+/// the 8-bit image the phone would store, in the storage `bytes` (any content).
 pub fn develop(
     rgb: &[[f64; 3]],
     width: usize,
     height: usize,
     settings: &RenderSettings,
     noise_seed: u64,
+    mut bytes: Vec<u8>,
 ) -> RgbImage {
     let lighting = &settings.lighting;
     let mut rng = ChaCha8Rng::seed_from_u64(noise_seed);
     let (w, h) = (width, height);
     let (hx, hy) = (w as f64 / 2.0, h as f64 / 2.0);
     let r_max2 = hx * hx + hy * hy;
-    let mut bytes = vec![0u8; w * h * 3];
+    bytes.resize(w * h * 3, 0);
     let rows = rgb.chunks_exact(w).zip(bytes.chunks_exact_mut(w * 3));
     for (y, (row, out)) in rows.take(h).enumerate() {
         for (x, (c, px)) in row.iter().zip(out.chunks_exact_mut(3)).enumerate() {
@@ -339,7 +348,11 @@ pub fn render_image(
     buffers: &mut RenderBuffers,
 ) -> RgbImage {
     let world_from_cam = pose_at(time);
-    let RenderBuffers { sharp, blurred } = buffers;
+    let RenderBuffers {
+        sharp,
+        blurred,
+        bytes,
+    } = buffers;
     render_linear(scene, settings, &world_from_cam, time, sharp);
     let half = exposure_s / 2.0;
     let rgb = if half > 0.0 {
@@ -355,5 +368,6 @@ pub fn render_image(
     } else {
         &sharp.rgb
     };
-    develop(rgb, sharp.width, sharp.height, settings, noise_seed)
+    let bytes = std::mem::take(bytes);
+    develop(rgb, sharp.width, sharp.height, settings, noise_seed, bytes)
 }

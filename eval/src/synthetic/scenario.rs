@@ -17,6 +17,7 @@
 //! `scenario.json`, `mapping/groundtruth.tum`, `query/groundtruth.tum`, `query/steps.csv`.
 
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use nalgebra::{Isometry3, Vector2};
 use rand::SeedableRng;
@@ -398,18 +399,32 @@ fn render_all(
         noise_seed,
     } = shots;
     progress.start(stage, times.len());
-    times
-        .par_iter()
-        .enumerate()
-        .try_for_each_init(RenderBuffers::default, |buffers, (i, &t)| {
-            let seed = noise_seed.wrapping_add((i as u64).wrapping_mul(0x6A09_E667_F3BC_C909));
-            let exposure = exposures.map_or(settings.lighting.exposure_time_s, |e| e[i]);
-            let pose = |s| pose_at(s);
-            let img = render_image(&built.scene, settings, &pose, t, exposure, seed, buffers);
-            write_png(&dir.join(image_name(i)), &img)?;
-            progress.advance();
-            Ok(())
-        })
+    // Image buffers reused from frame to frame: at most one per rendering thread. (Rayon's
+    // per-job `*_init` state would be rebuilt for every stolen piece of the batch.)
+    let pool = Mutex::new(Vec::new());
+    let take = || pool.lock().expect("buffer pool").pop().unwrap_or_default();
+    let give_back = |b: RenderBuffers| pool.lock().expect("buffer pool").push(b);
+    times.par_iter().enumerate().try_for_each(|(i, &t)| {
+        let seed = noise_seed.wrapping_add((i as u64).wrapping_mul(0x6A09_E667_F3BC_C909));
+        let exposure = exposures.map_or(settings.lighting.exposure_time_s, |e| e[i]);
+        let mut buffers = take();
+        let pose = |s| pose_at(s);
+        let img = render_image(
+            &built.scene,
+            settings,
+            &pose,
+            t,
+            exposure,
+            seed,
+            &mut buffers,
+        );
+        let written = write_png(&dir.join(image_name(i)), &img);
+        buffers.recycle(img);
+        give_back(buffers);
+        written?;
+        progress.advance();
+        Ok(())
+    })
 }
 
 /// Generates the scenario `world` into `options.out`.
