@@ -17,6 +17,7 @@
 //! `scenario.json`, `mapping/groundtruth.tum`, `query/groundtruth.tum`, `query/steps.csv`.
 
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use nalgebra::{Isometry3, Vector2};
 use rand::SeedableRng;
@@ -35,7 +36,7 @@ use super::mapping::{MappingFrame, MappingPath};
 use super::output::{
     write_images_csv, write_markers_csv, write_png, write_poses_tum, write_steps_csv, MarkerPass,
 };
-use super::render::{render_image, RenderSettings};
+use super::render::{render_image, RenderBuffers, RenderSettings};
 use super::seeds::{stream_seed, Stream};
 use super::tags::write_tags_csv;
 use super::walk::{simulate_walk, Walk};
@@ -398,11 +399,29 @@ fn render_all(
         noise_seed,
     } = shots;
     progress.start(stage, times.len());
+    // Image buffers reused from frame to frame: at most one per rendering thread. (Rayon's
+    // per-job `*_init` state would be rebuilt for every stolen piece of the batch.)
+    let pool = Mutex::new(Vec::new());
+    let take = || pool.lock().expect("buffer pool").pop().unwrap_or_default();
+    let give_back = |b: RenderBuffers| pool.lock().expect("buffer pool").push(b);
     times.par_iter().enumerate().try_for_each(|(i, &t)| {
         let seed = noise_seed.wrapping_add((i as u64).wrapping_mul(0x6A09_E667_F3BC_C909));
         let exposure = exposures.map_or(settings.lighting.exposure_time_s, |e| e[i]);
-        let img = render_image(&built.scene, settings, &|s| pose_at(s), t, exposure, seed);
-        write_png(&dir.join(image_name(i)), &img)?;
+        let mut buffers = take();
+        let pose = |s| pose_at(s);
+        let img = render_image(
+            &built.scene,
+            settings,
+            &pose,
+            t,
+            exposure,
+            seed,
+            &mut buffers,
+        );
+        let written = write_png(&dir.join(image_name(i)), &img);
+        buffers.recycle(img);
+        give_back(buffers);
+        written?;
         progress.advance();
         Ok(())
     })

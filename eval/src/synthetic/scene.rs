@@ -8,6 +8,7 @@
 
 use nalgebra::{Point3, Vector3};
 
+use super::rounding::floor;
 use super::texture::Texture;
 
 /// Edge of a grid cell, metres.
@@ -66,7 +67,16 @@ impl Quad {
         if denom.abs() < 1e-12 {
             return None;
         }
-        let t = (self.origin - o).dot(&self.normal) / denom;
+        let num = (self.origin - o).dot(&self.normal);
+        // Rejections without the division, each implying that the range test below fails:
+        // t <= 0 (signs differ or num is zero), or t beyond t_max by far more than rounding.
+        if (num > 0.0) != (denom > 0.0)
+            || num == 0.0
+            || num.abs() > denom.abs() * t_max * (1.0 + 1e-9)
+        {
+            return None;
+        }
+        let t = num / denom;
         if !(t > MIN_T && t < t_max) {
             return None;
         }
@@ -227,6 +237,29 @@ pub fn box_quads(
     ]
 }
 
+/// Clearance added to an occluder's bounding sphere, metres: far above the rounding errors of
+/// the ray-quad test, so a ray missing the sphere cannot hit a face.
+const OCCLUDER_BOUND_MARGIN_M: f64 = 1e-3;
+
+/// The faces of a moving box at one time, with a sphere enclosing the box.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Occluder {
+    /// Faces of the box (see [`box_quads`]); callers may drop some (out of range).
+    pub quads: Vec<Quad>,
+    centre: Point3<f64>,
+    radius: f64,
+}
+
+impl Occluder {
+    /// False if the unit ray `o + t d`, `0 < t < t_max`, misses the bounding sphere.
+    fn may_be_hit(&self, o: &Point3<f64>, d: &Vector3<f64>, t_max: f64) -> bool {
+        let oc = self.centre - o;
+        let b = oc.dot(d);
+        let r2 = self.radius * self.radius;
+        b > -self.radius && b - self.radius < t_max && oc.norm_squared() - b * b <= r2
+    }
+}
+
 /// A ray hit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Hit {
@@ -264,19 +297,23 @@ pub struct Scene {
 struct Grid {
     min: [f64; 2],
     dims: [usize; 2],
+    /// Indices of the primitives overlapping each cell, ascending.
     cells: Vec<Vec<u32>>,
     lamp_cells: Vec<Vec<u32>>,
 }
 
 impl Grid {
+    /// Cell index along `axis` (0: x, 1: y) of coordinate `v`, clamped to the grid.
+    fn cell(&self, v: f64, axis: usize) -> usize {
+        (floor((v - self.min[axis]) / CELL_M).max(0.0) as usize).min(self.dims[axis] - 1)
+    }
+
     fn cell_range(&self, b: [f64; 4]) -> (usize, usize, usize, usize) {
-        let c =
-            |v: f64, m: f64, n: usize| (((v - m) / CELL_M).floor().max(0.0) as usize).min(n - 1);
         (
-            c(b[0], self.min[0], self.dims[0]),
-            c(b[1], self.min[1], self.dims[1]),
-            c(b[2], self.min[0], self.dims[0]),
-            c(b[3], self.min[1], self.dims[1]),
+            self.cell(b[0], 0),
+            self.cell(b[1], 1),
+            self.cell(b[2], 0),
+            self.cell(b[3], 1),
         )
     }
 }
@@ -347,31 +384,38 @@ impl Scene {
 
     /// Lamps whose range may cover the horizontal position of `p`.
     pub fn lamps_near(&self, p: &Point3<f64>) -> impl Iterator<Item = &Lamp> {
-        let (x, y, _, _) = self.grid.cell_range([p.x, p.y, p.x, p.y]);
+        let (x, y) = (self.grid.cell(p.x, 0), self.grid.cell(p.y, 1));
         self.grid.lamp_cells[y * self.grid.dims[0] + x]
             .iter()
             .map(move |&i| &self.lamps[i as usize])
     }
 
     /// The occluder boxes at time `t` (None: no occluders).
-    pub fn occluder_quads(&self, t: Option<f64>) -> Vec<Quad> {
+    pub fn occluders_at(&self, t: Option<f64>) -> Vec<Occluder> {
         let Some(t) = t else { return Vec::new() };
-        let mut quads = Vec::new();
-        for o in &self.occluders {
-            let (c, yaw) = o.pose_at(t);
-            quads.extend(box_quads(c, o.size, yaw, 0.0, o.texture));
-        }
-        quads
+        self.occluders
+            .iter()
+            .map(|o| {
+                let (c, yaw) = o.pose_at(t);
+                let s = o.size;
+                Occluder {
+                    quads: box_quads(c, s, yaw, 0.0, o.texture),
+                    centre: Point3::new(c[0], c[1], s[2] / 2.0),
+                    radius: (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt() / 2.0
+                        + OCCLUDER_BOUND_MARGIN_M,
+                }
+            })
+            .collect()
     }
 
     /// Nearest hit along the unit ray `o + t d`, `t < t_max`, against static geometry and the
-    /// given occluder quads.
+    /// given occluders' quads.
     pub fn cast(
         &self,
         o: &Point3<f64>,
         d: &Vector3<f64>,
         t_max: f64,
-        occluders: &[Quad],
+        occluders: &[Occluder],
     ) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         let mut best_t = t_max;
@@ -394,16 +438,21 @@ impl Scene {
                 }
             }
         }
-        for q in occluders {
-            if let Some((t, a, b)) = q.intersect(o, d, best_t) {
-                best_t = t;
-                best = Some(Hit {
-                    t,
-                    normal: facing(q.normal, d),
-                    texture: q.texture,
-                    uv: [a / q.u_len, b / q.v_len],
-                    is_static: false,
-                });
+        for occluder in occluders {
+            if !occluder.may_be_hit(o, d, best_t) {
+                continue;
+            }
+            for q in &occluder.quads {
+                if let Some((t, a, b)) = q.intersect(o, d, best_t) {
+                    best_t = t;
+                    best = Some(Hit {
+                        t,
+                        normal: facing(q.normal, d),
+                        texture: q.texture,
+                        uv: [a / q.u_len, b / q.v_len],
+                        is_static: false,
+                    });
+                }
             }
         }
         self.traverse(o, d, &mut best_t, &mut best);
@@ -420,15 +469,24 @@ impl Scene {
         }
     }
 
+    /// Tests the primitives of `cell` except those also listed in `tested` (the previous cell
+    /// of the ray: a repeated test gives the same `t` and cannot beat the best hit, so skipping
+    /// it leaves the result unchanged). Both lists ascend.
     fn test_cell(
         &self,
-        cell: usize,
+        cell: &[u32],
+        tested: &[u32],
         o: &Point3<f64>,
         d: &Vector3<f64>,
         best_t: &mut f64,
         best: &mut Option<Hit>,
     ) {
-        for &i in &self.grid.cells[cell] {
+        let mut tested = tested.iter().copied().peekable();
+        for &i in cell {
+            while tested.next_if(|&j| j < i).is_some() {}
+            if tested.next_if_eq(&i).is_some() {
+                continue;
+            }
             match &self.prims[i as usize] {
                 Prim::Quad(q) => {
                     if let Some((t, a, b)) = q.intersect(o, d, *best_t) {
@@ -508,9 +566,7 @@ impl Scene {
         let mut t_next = [f64::INFINITY; 2];
         let mut t_delta = [f64::INFINITY; 2];
         for k in 0..2 {
-            let c = ((p[k] - g.min[k]) / CELL_M)
-                .floor()
-                .clamp(0.0, (g.dims[k] - 1) as f64);
+            let c = floor((p[k] - g.min[k]) / CELL_M).clamp(0.0, (g.dims[k] - 1) as f64);
             cell[k] = c as usize;
             if d[k] > 1e-12 {
                 step[k] = 1;
@@ -522,8 +578,11 @@ impl Scene {
                 t_next[k] = (g.min[k] + c * CELL_M - o[k]) / d[k];
             }
         }
+        let mut tested: &[u32] = &[];
         loop {
-            self.test_cell(cell[1] * g.dims[0] + cell[0], o, d, best_t, best);
+            let prims = &g.cells[cell[1] * g.dims[0] + cell[0]];
+            self.test_cell(prims, tested, o, d, best_t, best);
+            tested = prims;
             let k = if t_next[0] < t_next[1] { 0 } else { 1 };
             if *best_t <= t_next[k] || t_next[k] > t1 || step[k] == 0 {
                 return;
