@@ -95,26 +95,25 @@ mod tests {
         })
     }
 
-    #[test]
-    fn floor_matches_std() {
+    /// `ours` gives the same bits as `std` on every test value (NaN for NaN).
+    fn matches_std(ours: fn(f64) -> f64, std: fn(f64) -> f64) {
         for x in edge_cases().into_iter().chain(random_values()) {
             if x.is_nan() {
-                assert!(floor(x).is_nan());
+                assert!(ours(x).is_nan());
             } else {
-                assert_eq!(floor(x).to_bits(), x.floor().to_bits(), "{x:e}");
+                assert_eq!(ours(x).to_bits(), std(x).to_bits(), "{x:e}");
             }
         }
     }
 
     #[test]
+    fn floor_matches_std() {
+        matches_std(floor, f64::floor);
+    }
+
+    #[test]
     fn ceil_matches_std() {
-        for x in edge_cases().into_iter().chain(random_values()) {
-            if x.is_nan() {
-                assert!(ceil(x).is_nan());
-            } else {
-                assert_eq!(ceil(x).to_bits(), x.ceil().to_bits(), "{x:e}");
-            }
-        }
+        matches_std(ceil, f64::ceil);
     }
 
     #[test]
