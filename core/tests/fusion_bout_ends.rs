@@ -89,7 +89,9 @@ fn the_stop_is_placed_by_the_fixes_not_by_the_overlong_bout_end_steps() {
     println!(
         "walking sigma: last {last_plain:.3} m, first {first_plain:.3} m, {gated_plain} gated"
     );
-    assert!(last < 0.08 && first < 0.08, "{last} {first}");
+    // 0.012 and 0.022 m here. Without the replaced factor of the last step before the stop
+    // (only the first step after it loosened) the last step is 0.06 m off.
+    assert!(last < 0.03 && first < 0.05, "{last} {first}");
     // There the fix after the stop is outvoted by the steps (Tukey) and the walker is put
     // a third of a metre on.
     assert!(

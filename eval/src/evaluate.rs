@@ -461,6 +461,59 @@ mod tests {
         }
     }
 
+    /// A walker standing at x = 0 from 2 s to 19 s: a per-step estimate that steps there at
+    /// 2 s and on at 20 s is right throughout with `standstill_s`, and read as walking across
+    /// the pause without it.
+    #[test]
+    fn a_pause_of_a_step_trajectory_is_evaluated_standing() {
+        let at = |t: f64, x: f64| RefPoint {
+            t,
+            x,
+            y: 0.0,
+            z: None,
+            id: None,
+        };
+        let r = Reference::new(
+            "stand".into(),
+            ReferenceFormat::Markers,
+            vec![at(2.0, 0.0), at(10.0, 0.0), at(18.0, 0.0)],
+            vec![],
+        )
+        .unwrap();
+        let points = [
+            (0.0, -2.0),
+            (1.0, -1.0),
+            (2.0, 0.0),
+            (20.0, 1.0),
+            (21.0, 2.0),
+        ]
+        .iter()
+        .enumerate()
+        .map(|(k, &(t, x))| EstimatePoint {
+            t,
+            position: Vector3::new(x, 0.0, 0.0),
+            step: k,
+        })
+        .collect();
+        let e = Estimate {
+            label: "e".into(),
+            source: "e.csv".into(),
+            format: EstimateFormat::TrajectoryCsv,
+            points,
+            origin: None,
+        };
+        let held = &evaluate(&r, &[e.clone()], &EvalConfig::default())
+            .unwrap()
+            .results[0];
+        assert!(held.stats.max < 1e-9, "{}", held.stats.max);
+        let cfg = EvalConfig {
+            standstill_s: 0.0,
+            ..EvalConfig::default()
+        };
+        let interpolated = &evaluate(&r, &[e], &cfg).unwrap().results[0];
+        assert!(interpolated.stats.max > 0.8, "{}", interpolated.stats.max);
+    }
+
     #[test]
     fn time_offset_and_no_overlap() {
         let r = square_reference();

@@ -136,6 +136,26 @@ fn mismatched_label_count_is_an_error() {
 }
 
 #[test]
+fn negative_standstill_is_an_error() {
+    let f = Files::new();
+    let out = f.path("out");
+    let o = run(&[
+        "--reference".as_ref(),
+        &f.path("markers.csv"),
+        "--estimate".as_ref(),
+        &f.path("pdr.csv"),
+        "--standstill".as_ref(),
+        "-1".as_ref(),
+        "--out".as_ref(),
+        &out,
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("standstill_s = -1 must be >= 0"), "{err}");
+    assert!(out_files(&out).is_empty());
+}
+
+#[test]
 fn missing_estimate_names_the_file() {
     let f = Files::new();
     let out = f.path("out");
