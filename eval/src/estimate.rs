@@ -93,9 +93,7 @@ impl Estimate {
             origin,
         }
     }
-}
 
-impl Estimate {
     /// Makes a per-step trajectory stand still through its pauses: where two steps are more
     /// than `standstill_s` apart, the earlier position is held until one step period (the
     /// median interval of the steps that are not pauses) before the later step, which is then

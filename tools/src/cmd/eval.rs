@@ -116,7 +116,7 @@ pub struct Args {
     /// A per-step trajectory (CSV) stands still where two steps are more than this apart: the
     /// position is held until one step period before the later step, seconds (0: interpolate
     /// across the pause).
-    #[arg(long, default_value_t = STANDSTILL_S)]
+    #[arg(long, default_value_t = STANDSTILL_S, allow_hyphen_values = true)]
     standstill: f64,
     /// Output directory.
     #[arg(long)]
