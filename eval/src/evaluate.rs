@@ -502,7 +502,7 @@ mod tests {
             points,
             origin: None,
         };
-        let held = &evaluate(&r, &[e.clone()], &EvalConfig::default())
+        let held = &evaluate(&r, std::slice::from_ref(&e), &EvalConfig::default())
             .unwrap()
             .results[0];
         assert!(held.stats.max < 1e-9, "{}", held.stats.max);
