@@ -80,6 +80,10 @@ pub fn open_session(model: &Path, intra_threads: usize) -> Result<Session> {
         .map_err(|e| fail(&e))?
         .with_intra_threads(intra_threads.max(1))
         .map_err(|e| fail(&e))?
+        // Idle intra-op threads sleep instead of spinning: a spinning pool took the cores
+        // from the matching and PnP that follow each extraction.
+        .with_intra_op_spinning(false)
+        .map_err(|e| fail(&e))?
         .commit_from_file(model)
         .map_err(|e| fail(&e))
 }
