@@ -183,6 +183,17 @@ fn run_map_bad_input_fails_clearly_without_output() {
     let o = run(&["run", "--imu", p(&imu), "--prior", "--out", p(&out)]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--prior needs --map"));
+    let o = run(&[
+        "run",
+        "--imu",
+        p(&imu),
+        "--early-stop-inliers",
+        "70",
+        "--out",
+        p(&out),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--early-stop-inliers needs --map"));
     // A missing map.
     let images = dir.path().join("images.csv");
     std::fs::write(&images, "t,file\n").expect("write");

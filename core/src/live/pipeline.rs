@@ -51,6 +51,11 @@ impl Default for LiveConfig {
 }
 
 impl LiveConfig {
+    /// Whether the offline replay goes in lockstep (asked for, or implied by the prior).
+    pub fn in_lockstep(&self) -> bool {
+        self.lockstep || self.prior.is_some()
+    }
+
     /// Checks the values.
     ///
     /// # Errors
@@ -315,7 +320,7 @@ impl Run {
     ) -> Result<()> {
         let k = self.seq.on_step(step);
         if let Some(photo) = photos.take_nearest(step.t, live.photo_tolerance_s, now) {
-            if live.lockstep || live.prior.is_some() {
+            if live.in_lockstep() {
                 while let Some(r) = pool.wait()? {
                     self.on_result(r)?;
                 }

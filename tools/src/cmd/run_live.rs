@@ -84,6 +84,9 @@ pub struct LiveArgs {
     /// metres apart (0: keep every correspondence; default: the relocalizer's).
     #[arg(long, value_name = "M")]
     pub ambiguity_distance: Option<f64>,
+    /// With --map: stop trying a photo's scene clusters once a pose has this many inliers.
+    #[arg(long, value_name = "N", default_value_t = RelocConfig::default().early_stop_inliers)]
+    pub early_stop_inliers: u32,
 }
 
 impl LiveArgs {
@@ -107,6 +110,10 @@ impl LiveArgs {
             ("--match-cluster-points", self.match_cluster_points),
             ("--pnp-threshold", self.pnp_threshold.is_some()),
             ("--ambiguity-distance", self.ambiguity_distance.is_some()),
+            (
+                "--early-stop-inliers",
+                self.early_stop_inliers != RelocConfig::default().early_stop_inliers,
+            ),
         ] {
             if given {
                 bail!("{flag} needs --map");
@@ -142,6 +149,16 @@ pub struct MethodSummary {
     pub fixes_zero_weight: usize,
     /// Re-acquisitions by consensus.
     pub reacquisitions: usize,
+}
+
+/// Relocalization workers and each one's intra-op threads for `--threads N`: `N` workers
+/// sharing the cores, except in lockstep, where only one photo is ever in flight and a single
+/// worker gets every core (more workers would sit idle while the one busy network ran on a
+/// core of its own).
+fn worker_layout(threads: usize, lockstep: bool) -> (usize, usize) {
+    let cores = std::thread::available_parallelism().map_or(2, usize::from);
+    let workers = if lockstep { 1 } else { threads.max(1) };
+    (workers, (cores / workers).max(1))
 }
 
 /// Runs `run --map`; returns the live output (the demo uses it).
@@ -225,6 +242,7 @@ pub fn run_map(
         top_k: live_args.top_k,
         max_cluster: live_args.max_cluster,
         match_cluster_points: live_args.match_cluster_points,
+        early_stop_inliers: live_args.early_stop_inliers,
         ..RelocConfig::default()
     };
     if live_args.no_aliasing_check {
@@ -242,9 +260,17 @@ pub fn run_map(
     let reloc = Arc::new(Relocalizer::new(Arc::new(lmap), reloc_config)?);
     let mut extractor = ExtractorConfig::new(kind);
     extractor.model = live_args.feature_model.clone();
-    extractor.intra_threads = (2 / live_args.threads).max(1);
+    let (n_workers, intra_threads) = worker_layout(live_args.threads, live.in_lockstep());
+    if n_workers < live_args.threads {
+        tracing::info!(
+            "the replay goes in lockstep (one photo in flight): 1 worker with {intra_threads} \
+             intra-op threads instead of {} workers",
+            live_args.threads
+        );
+    }
+    extractor.intra_threads = intra_threads;
     extractor.decoder.max_keypoints = reloc.query_keypoints();
-    let workers = MapLocalizer::workers(&reloc, &extractor, &camera, live_args.threads)
+    let workers = MapLocalizer::workers(&reloc, &extractor, &camera, n_workers)
         .context("cannot start the relocalization workers")?;
     let load_s = load.elapsed().as_secs_f64();
 
@@ -351,4 +377,18 @@ pub fn run_map(
         s.realtime_factor
     );
     Ok(output)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::worker_layout;
+
+    #[test]
+    fn lockstep_runs_one_worker_on_every_core() {
+        let cores = std::thread::available_parallelism().map_or(2, usize::from);
+        assert_eq!(worker_layout(2, true), (1, cores));
+        assert_eq!(worker_layout(1, true), (1, cores));
+        assert_eq!(worker_layout(2, false), (2, (cores / 2).max(1)));
+        assert_eq!(worker_layout(1, false), (1, cores));
+    }
 }
