@@ -299,6 +299,31 @@ fn synthetic_corridor_recall_prior_and_aliasing_check() {
     assert!(cands > 0 && cands < map.images.len(), "{cands}");
     let (dp, _) = errors(&out.pose.unwrap().cam_from_world, truth);
     assert!(dp < 0.25, "{dp}");
+    assert!(out
+        .clusters
+        .iter()
+        .all(|c| c.size <= RelocConfig::default().prior_max_cluster));
+    // With a prior the clusters are capped at `prior_max_cluster`, without at `max_cluster`.
+    let small = Relocalizer::new(
+        map.clone(),
+        RelocConfig {
+            prior_max_cluster: 2,
+            ..RelocConfig::default()
+        },
+    )
+    .unwrap();
+    let with = small.localize_features(f, &camera(), Some(&near)).unwrap();
+    assert!(
+        with.clusters.iter().all(|c| c.size <= 2),
+        "{:?}",
+        with.clusters
+    );
+    let without = small.localize_features(f, &camera(), None).unwrap();
+    assert!(
+        without.clusters.iter().any(|c| c.size > 2),
+        "{:?}",
+        without.clusters
+    );
     let far = PositionPrior {
         x: 0.0,
         y: 40.0,
@@ -355,6 +380,14 @@ fn bad_maps_and_configs_are_errors() {
         Arc::new(map.clone()),
         RelocConfig {
             top_k: 0,
+            ..RelocConfig::default()
+        }
+    )
+    .is_err());
+    assert!(Relocalizer::new(
+        Arc::new(map.clone()),
+        RelocConfig {
+            prior_max_cluster: 0,
             ..RelocConfig::default()
         }
     )

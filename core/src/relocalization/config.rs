@@ -41,6 +41,16 @@ pub const PNP_THRESHOLD_PX: f64 = 4.0;
 /// from right to 0.40 units, 13.8° off. `--max-cluster 20` is the paper's setting.
 pub const MAX_CLUSTER: usize = 10;
 
+/// Default [`RelocConfig::prior_max_cluster`]: with a position prior every candidate image is
+/// already near the photo, so the cluster need not reach far for the right images. Smaller
+/// clusters also keep more correspondences: the ambiguity filter drops a query keypoint as
+/// soon as one cluster image matches it to a repeated instance of its pattern, and each extra
+/// image is another chance of that. On corridor seed 1 with `--prior` (a training figure) 6
+/// instead of 10 raised the median inliers of a fix from 107 to 166, so the early stop is
+/// reached and 1.9 clusters are no longer tried per photo; latency 169 -> 109 ms median, no fix
+/// more than 0.5 m off (6 before). See the README for overcast, night and `tiny`.
+pub const PRIOR_MAX_CLUSTER: usize = 6;
+
 /// Default [`RelocConfig::ambiguity_m`]: further apart than this, two 3-D points matched by one
 /// query keypoint are two instances of a pattern, not one feature triangulated twice.
 pub const AMBIGUITY_M: f64 = 0.25;
@@ -89,6 +99,9 @@ pub struct RelocConfig {
     /// Largest scene cluster (the retrieved image and its most covisible images;
     /// [`MAX_CLUSTER`] by default).
     pub max_cluster: usize,
+    /// Largest scene cluster when a position prior restricts retrieval
+    /// ([`PRIOR_MAX_CLUSTER`] by default).
+    pub prior_max_cluster: usize,
     /// Covisible images sharing fewer 3-D points than this stay out of a cluster.
     pub min_shared_points: u32,
     /// Matching preset; `None` uses the map's feature preset ([`MatchConfig::preset`]).
@@ -121,6 +134,7 @@ impl Default for RelocConfig {
         Self {
             top_k: 10,
             max_cluster: MAX_CLUSTER,
+            prior_max_cluster: PRIOR_MAX_CLUSTER,
             min_shared_points: 1,
             matching: None,
             pnp: PnpConfig::default(),
@@ -143,8 +157,8 @@ impl RelocConfig {
         if self.top_k == 0 {
             return bad("top_k must be at least 1");
         }
-        if self.max_cluster == 0 {
-            return bad("max_cluster must be at least 1");
+        if self.max_cluster == 0 || self.prior_max_cluster == 0 {
+            return bad("max_cluster and prior_max_cluster must be at least 1");
         }
         let p = &self.pnp;
         if !(p.max_error_px > 0.0 && p.max_error_px.is_finite()) {

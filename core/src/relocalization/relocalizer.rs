@@ -361,10 +361,14 @@ impl Relocalizer {
             }
         };
         out.retrieved = retrieved.iter().map(|&i| map.images[i].image_id).collect();
+        let max_cluster = match prior {
+            Some(_) => self.config.prior_max_cluster,
+            None => self.config.max_cluster,
+        };
         let clusters = scene_clusters(
             &retrieved,
             &map.covisibility,
-            self.config.max_cluster,
+            max_cluster,
             self.config.min_shared_points,
         );
         out.times.retrieval_ms = ms(t);

@@ -58,9 +58,10 @@ pub struct Args {
     /// Database images retrieved per query.
     #[arg(long, default_value_t = 10)]
     top_k: usize,
-    /// Largest scene cluster (the retrieved image and its most covisible images).
-    #[arg(long, default_value_t = reloc_pdr_core::relocalization::config::MAX_CLUSTER)]
-    max_cluster: usize,
+    /// Largest scene cluster (the retrieved image and its most covisible images; default 10,
+    /// and 6 with --prior).
+    #[arg(long, value_name = "N")]
+    max_cluster: Option<usize>,
     /// Turn off the perceptual-aliasing check (pose vs. the supporting database camera).
     #[arg(long)]
     no_aliasing_check: bool,
@@ -131,13 +132,16 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     let kind = lmap.feature_kind;
     let mut config = RelocConfig {
         top_k: args.top_k,
-        max_cluster: args.max_cluster,
         query_keypoints: args.query_keypoints,
         match_cluster_points: args.match_cluster_points,
         ambiguity_m: (args.ambiguity_distance > 0.0).then_some(args.ambiguity_distance),
         early_stop_inliers: args.early_stop_inliers,
         ..RelocConfig::default()
     };
+    if let Some(n) = args.max_cluster {
+        config.max_cluster = n;
+        config.prior_max_cluster = n;
+    }
     config.pnp.max_error_px = args.pnp_threshold;
     config.pnp.ransac_points = (args.ransac_points > 0).then_some(args.ransac_points);
     config.pnp.iterations = args.ransac_iterations;

@@ -66,9 +66,10 @@ pub struct LiveArgs {
     /// With --map: database images retrieved per photo.
     #[arg(long, value_name = "K", default_value_t = 10)]
     pub top_k: usize,
-    /// With --map: largest scene cluster (a retrieved image and its most covisible images).
-    #[arg(long, value_name = "N", default_value_t = reloc_pdr_core::relocalization::config::MAX_CLUSTER)]
-    pub max_cluster: usize,
+    /// With --map: largest scene cluster (a retrieved image and its most covisible images;
+    /// default 10, and 6 with --prior).
+    #[arg(long, value_name = "N")]
+    pub max_cluster: Option<usize>,
     /// With --map: turn off the relocalizer's perceptual-aliasing check.
     #[arg(long)]
     pub no_aliasing_check: bool,
@@ -106,6 +107,7 @@ impl LiveArgs {
             ("--summary-json", self.summary_json.is_some()),
             ("--camera", self.camera.is_some()),
             ("--feature-model", self.feature_model.is_some()),
+            ("--max-cluster", self.max_cluster.is_some()),
             ("--no-aliasing-check", self.no_aliasing_check),
             ("--match-cluster-points", self.match_cluster_points),
             ("--pnp-threshold", self.pnp_threshold.is_some()),
@@ -240,11 +242,14 @@ pub fn run_map(
     let kind = lmap.feature_kind;
     let mut reloc_config = RelocConfig {
         top_k: live_args.top_k,
-        max_cluster: live_args.max_cluster,
         match_cluster_points: live_args.match_cluster_points,
         early_stop_inliers: live_args.early_stop_inliers,
         ..RelocConfig::default()
     };
+    if let Some(n) = live_args.max_cluster {
+        reloc_config.max_cluster = n;
+        reloc_config.prior_max_cluster = n;
+    }
     if live_args.no_aliasing_check {
         reloc_config.aliasing = None;
     }
