@@ -376,22 +376,17 @@ fn bad_maps_and_configs_are_errors() {
     map.max_keypoints = Some(123);
     assert_eq!(map.keypoint_budget(), Some(123));
     map.max_keypoints = None;
-    assert!(Relocalizer::new(
-        Arc::new(map.clone()),
-        RelocConfig {
-            top_k: 0,
-            ..RelocConfig::default()
-        }
-    )
-    .is_err());
-    assert!(Relocalizer::new(
-        Arc::new(map.clone()),
-        RelocConfig {
-            prior_max_cluster: 0,
-            ..RelocConfig::default()
-        }
-    )
-    .is_err());
+    let no_retrieval = RelocConfig {
+        top_k: 0,
+        ..RelocConfig::default()
+    };
+    let no_prior_cluster = RelocConfig {
+        prior_max_cluster: 0,
+        ..RelocConfig::default()
+    };
+    for bad in [no_retrieval, no_prior_cluster] {
+        assert!(Relocalizer::new(Arc::new(map.clone()), bad).is_err());
+    }
     map.images[0].point_of_keypoint.pop();
     let msg = Relocalizer::new(Arc::new(map), RelocConfig::default())
         .unwrap_err()

@@ -180,20 +180,14 @@ fn run_map_bad_input_fails_clearly_without_output() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--images"));
     // A live option without --map.
-    let o = run(&["run", "--imu", p(&imu), "--prior", "--out", p(&out)]);
-    assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--prior needs --map"));
-    let o = run(&[
-        "run",
-        "--imu",
-        p(&imu),
-        "--early-stop-inliers",
-        "70",
-        "--out",
-        p(&out),
-    ]);
-    assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--early-stop-inliers needs --map"));
+    for live in [&["--prior"][..], &["--early-stop-inliers", "70"]] {
+        let mut argv = vec!["run", "--imu", p(&imu), "--out", p(&out)];
+        argv.extend_from_slice(live);
+        let o = run(&argv);
+        assert!(!o.status.success());
+        let needs = format!("{} needs --map", live[0]);
+        assert!(String::from_utf8_lossy(&o.stderr).contains(&needs));
+    }
     // A missing map.
     let images = dir.path().join("images.csv");
     std::fs::write(&images, "t,file\n").expect("write");
