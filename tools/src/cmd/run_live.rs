@@ -29,7 +29,8 @@ pub struct LiveArgs {
     /// of `camera.json` beside it is subtracted).
     #[arg(long, value_name = "images.csv")]
     pub images: Option<PathBuf>,
-    /// With --map: relocalization worker threads (each runs its own feature network).
+    /// With --map: relocalization worker threads, each with its own feature network (in
+    /// lockstep, with --prior or --lockstep, one worker with every core).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub threads: usize,
     /// With --map: send the fused live estimate as a position prior with each photo (the
