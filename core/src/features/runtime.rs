@@ -23,6 +23,13 @@ pub const ORT_DYLIB_NAME: &str = "libonnxruntime.so.1.31.1";
 /// Default number of intra-op threads of a session (the target machine has 2 cores).
 pub const DEFAULT_INTRA_THREADS: usize = 2;
 
+/// Intra-op threads of each of `workers` extractors that share this machine's cores (at
+/// least 1; 2 cores assumed when the count is unknown).
+pub fn intra_threads_per_worker(workers: usize) -> usize {
+    let cores = std::thread::available_parallelism().map_or(2, usize::from);
+    (cores / workers.max(1)).max(1)
+}
+
 /// The root of this checkout (the workspace directory), known at compile time.
 ///
 /// Default model and library paths (`.deps/...`) are relative to it, so that the tool and the

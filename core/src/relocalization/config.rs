@@ -148,6 +148,12 @@ impl Default for RelocConfig {
 }
 
 impl RelocConfig {
+    /// One cluster limit for queries with and without a prior (`--max-cluster`).
+    pub fn set_max_cluster(&mut self, n: usize) {
+        self.max_cluster = n;
+        self.prior_max_cluster = n;
+    }
+
     /// Checks the ranges.
     ///
     /// # Errors

@@ -8,6 +8,7 @@ use std::sync::Arc;
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 
+use reloc_pdr_core::features::runtime::intra_threads_per_worker;
 use reloc_pdr_core::features::ExtractorConfig;
 use reloc_pdr_core::fusion::observations::write_observations;
 use reloc_pdr_core::relocalization::{
@@ -139,8 +140,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         ..RelocConfig::default()
     };
     if let Some(n) = args.max_cluster {
-        config.max_cluster = n;
-        config.prior_max_cluster = n;
+        config.set_max_cluster(n);
     }
     config.pnp.max_error_px = args.pnp_threshold;
     config.pnp.ransac_points = (args.ransac_points > 0).then_some(args.ransac_points);
@@ -207,7 +207,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
 
     let mut extractor = ExtractorConfig::new(kind);
     extractor.model = args.feature_model.clone();
-    extractor.intra_threads = (2 / args.threads).max(1);
+    extractor.intra_threads = intra_threads_per_worker(args.threads);
     extractor.decoder.max_keypoints = reloc.query_keypoints();
     let bar = ProgressBar::new(queries.len() as u64);
     if let Ok(style) =

@@ -7,6 +7,7 @@ use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
+use reloc_pdr_core::features::runtime::intra_threads_per_worker;
 use reloc_pdr_core::features::ExtractorConfig;
 use reloc_pdr_core::live::map_localizer::MapLocalizer;
 use reloc_pdr_core::live::output::{write_fix_observations, write_jobs_log};
@@ -86,9 +87,10 @@ pub struct LiveArgs {
     /// metres apart (0: keep every correspondence; default: the relocalizer's).
     #[arg(long, value_name = "M")]
     pub ambiguity_distance: Option<f64>,
-    /// With --map: stop trying a photo's scene clusters once a pose has this many inliers.
-    #[arg(long, value_name = "N", default_value_t = RelocConfig::default().early_stop_inliers)]
-    pub early_stop_inliers: u32,
+    /// With --map: stop trying a photo's scene clusters once a pose has this many inliers
+    /// (default: the relocalizer's, 150).
+    #[arg(long, value_name = "N")]
+    pub early_stop_inliers: Option<u32>,
 }
 
 impl LiveArgs {
@@ -113,10 +115,7 @@ impl LiveArgs {
             ("--match-cluster-points", self.match_cluster_points),
             ("--pnp-threshold", self.pnp_threshold.is_some()),
             ("--ambiguity-distance", self.ambiguity_distance.is_some()),
-            (
-                "--early-stop-inliers",
-                self.early_stop_inliers != RelocConfig::default().early_stop_inliers,
-            ),
+            ("--early-stop-inliers", self.early_stop_inliers.is_some()),
         ] {
             if given {
                 bail!("{flag} needs --map");
@@ -159,9 +158,8 @@ pub struct MethodSummary {
 /// worker gets every core (more workers would sit idle while the one busy network ran on a
 /// core of its own).
 fn worker_layout(threads: usize, lockstep: bool) -> (usize, usize) {
-    let cores = std::thread::available_parallelism().map_or(2, usize::from);
     let workers = if lockstep { 1 } else { threads.max(1) };
-    (workers, (cores / workers).max(1))
+    (workers, intra_threads_per_worker(workers))
 }
 
 /// Runs `run --map`; returns the live output (the demo uses it).
@@ -244,12 +242,13 @@ pub fn run_map(
     let mut reloc_config = RelocConfig {
         top_k: live_args.top_k,
         match_cluster_points: live_args.match_cluster_points,
-        early_stop_inliers: live_args.early_stop_inliers,
         ..RelocConfig::default()
     };
     if let Some(n) = live_args.max_cluster {
-        reloc_config.max_cluster = n;
-        reloc_config.prior_max_cluster = n;
+        reloc_config.set_max_cluster(n);
+    }
+    if let Some(n) = live_args.early_stop_inliers {
+        reloc_config.early_stop_inliers = n;
     }
     if live_args.no_aliasing_check {
         reloc_config.aliasing = None;
