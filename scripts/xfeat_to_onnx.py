@@ -185,32 +185,37 @@ def load_state_dict(path: str) -> dict[str, np.ndarray]:
 class GraphBuilder:
     """Accumulates nodes and initialisers; hands out unique tensor names."""
 
-    def __init__(self, weights: dict[str, np.ndarray], checkpoint: str):
+    def __init__(self, weights: dict[str, np.ndarray], checkpoint: str, model: str = "XFeat"):
         self.weights = weights
         self.checkpoint = checkpoint
+        self.model = model
         self.used: set[str] = set()
         self.nodes: list[onnx.NodeProto] = []
         self.initializers: list[onnx.TensorProto] = []
         self._count: dict[str, int] = collections.Counter()
+        self._consts: set[str] = set()
 
     def weight(self, key: str, shape: tuple[int, ...]) -> np.ndarray:
         """The checkpoint tensor `key`, checked against the architecture's shape."""
         if key not in self.weights:
             raise CheckpointError(f"{self.checkpoint}: tensor {key} is missing "
-                                  "(not an XFeat checkpoint?)")
+                                  f"(not a checkpoint of {self.model}?)")
         w = self.weights[key]
         if tuple(w.shape) != tuple(shape):
             raise CheckpointError(f"{self.checkpoint}: tensor {key} has shape {tuple(w.shape)}, "
-                                  f"XFeat expects {tuple(shape)}")
+                                  f"{self.model} expects {tuple(shape)}")
         if not np.all(np.isfinite(w)):
             raise CheckpointError(f"{self.checkpoint}: tensor {key} holds NaN or infinity")
         self.used.add(key)
         return w
 
     def const(self, name: str, value: np.ndarray) -> str:
+        """An initialiser; a name given again (a weight used twice) is stored once."""
         from onnx import numpy_helper
 
-        self.initializers.append(numpy_helper.from_array(value, name))
+        if name not in self._consts:
+            self._consts.add(name)
+            self.initializers.append(numpy_helper.from_array(value, name))
         return name
 
     def op(self, op_type: str, inputs: list[str], name: str, output: str | None = None,
@@ -404,7 +409,7 @@ def write_atomic(model: onnx.ModelProto, out: str) -> None:
     """Serialise to a temporary file next to `out`, then rename: never a half-written model."""
     directory = os.path.dirname(os.path.abspath(out))
     os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".xfeat-", suffix=".onnx.tmp", dir=directory)
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(out)}-", suffix=".tmp", dir=directory)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(model.SerializeToString())

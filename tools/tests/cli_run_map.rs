@@ -1,12 +1,13 @@
 //! End to end on `tiny` from the command line: `simulate` (seed 7, 320x240 to keep the test
 //! short) -> `build-map --tags` -> `run --map --method all` -> the fused trajectory against the
-//! phone's true trajectory, with a bound on Ours' RMSE; plus bad input of `run --map` failing
-//! clearly without output. Needs the XFeat model (`scripts/setup.sh`) and ONNX Runtime
+//! phone's true trajectory, with a bound on Ours' RMSE, and `localize --matcher lighterglue`
+//! on the same map; plus bad input of `run --map` failing clearly without output. Needs the XFeat model (`scripts/setup.sh`) and ONNX Runtime
 //! (`source scripts/env.sh`); skips with a message when the model is missing.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use reloc_pdr_core::features::lighterglue;
 use reloc_pdr_eval::estimate::load_estimate;
 use reloc_pdr_eval::evaluate::{evaluate, EvalConfig};
 use reloc_pdr_eval::reference::read_tum_reference;
@@ -159,6 +160,78 @@ fn tiny_end_to_end_fused_rmse_bound() {
     // before: same nodes and factors, the gate sees one step less drift, so nearly equal.
     eprintln!("replay of the observations: {again:.4} m vs live {ours:.4} m");
     assert!((again - ours).abs() < 0.02, "replay {again} vs live {ours}");
+
+    // The learned matcher on the same map: LighterGlue localizes every 8th photo as well.
+    if lighterglue::default_model_path().is_file() {
+        let poses = dir.path().join("lg/poses.txt");
+        ok(
+            &run(&[
+                "localize",
+                "--map",
+                p(&map),
+                "--images",
+                p(&sc.join("query/images.csv")),
+                "--every",
+                "8",
+                "--matcher",
+                "lighterglue",
+                "--out",
+                p(&poses),
+            ]),
+            "localize --matcher lighterglue",
+        );
+        let json = dir.path().join("lg/recall.json");
+        let o = run(&[
+            "eval-loc",
+            "--results",
+            p(&poses),
+            "--scenario",
+            p(&sc),
+            "--map",
+            p(&map),
+            "--align-map",
+            "--json",
+            p(&json),
+        ]);
+        ok(&o, "eval-loc");
+        eprintln!("LighterGlue: {}", String::from_utf8_lossy(&o.stdout));
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).expect("recall")).expect("json");
+        let r = v["recall"][1][2].as_f64().expect("recall (0.5 m, 5 deg)");
+        // Measured on every 4th photo: 88.5 % at (0.5 m, 5 deg), as nearest neighbours.
+        assert!(r >= 0.7, "LighterGlue recall at (0.5 m, 5 deg) {r}");
+
+        // A missing matcher model, or one given without the matcher: clear errors, no output.
+        let none = dir.path().join("lg/none.txt");
+        let images = sc.join("query/images.csv");
+        for (extra, needle) in [
+            (&["--matcher", "lighterglue"][..], "nope.onnx"),
+            (&[][..], "--matcher-model needs --matcher lighterglue"),
+        ] {
+            let mut argv = vec![
+                "localize",
+                "--map",
+                p(&map),
+                "--images",
+                p(&images),
+                "--matcher-model",
+                "nope.onnx",
+                "--out",
+                p(&none),
+            ];
+            argv.extend_from_slice(extra);
+            let o = run(&argv);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(!o.status.success() && err.contains(needle), "{err}");
+            assert!(!none.exists());
+        }
+    } else {
+        assert!(
+            std::env::var_os("RELOC_PDR_SHARED").is_none(),
+            "{} is missing: run scripts/setup.sh",
+            lighterglue::default_model_path().display()
+        );
+    }
 }
 
 #[test]
@@ -180,7 +253,11 @@ fn run_map_bad_input_fails_clearly_without_output() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--images"));
     // A live option without --map.
-    for live in [&["--prior"][..], &["--early-stop-inliers", "70"]] {
+    for live in [
+        &["--prior"][..],
+        &["--early-stop-inliers", "70"],
+        &["--matcher", "lighterglue"],
+    ] {
         let mut argv = vec!["run", "--imu", p(&imu), "--out", p(&out)];
         argv.extend_from_slice(live);
         let o = run(&argv);

@@ -7,6 +7,7 @@
 //! - [`xfeat`], [`superpoint`]: the backends (input/output names, presets).
 //! - [`extractor`]: the backend chosen by name ([`FeatureKind`]), [`Extractor`].
 //! - [`matching`]: brute-force nearest neighbours with mutual check and ratio test, presets.
+//! - [`lighterglue`]: XFeat's learned matcher (LightGlue) through ONNX Runtime.
 //! - [`verify`]: fundamental / essential matrix RANSAC (OpenCV) and known-pose epipolar checks.
 //!
 //! Keypoints are in the original image's pixels with COLMAP's convention: the centre of the
@@ -15,6 +16,7 @@
 pub mod decode;
 pub mod extractor;
 pub mod image;
+pub mod lighterglue;
 pub mod matching;
 mod outputs;
 pub mod runtime;

@@ -8,7 +8,8 @@
 //! 3. scene clusters of the retrieved images ([`scene_clusters`]), largest first;
 //! 4. per cluster, matching of the query against each cluster image (the map's feature preset,
 //!    [`crate::features::matching`]; only the database keypoints that have a 3-D point take
-//!    part) and 2-D/3-D correspondences without duplicate (query keypoint, 3-D point) pairs;
+//!    part; or LighterGlue, [`Relocalizer::with_lighterglue`]) and 2-D/3-D correspondences
+//!    without duplicate (query keypoint, 3-D point) pairs;
 //! 5. PnP RANSAC + refinement ([`solve_pnp`]); the pose of most inliers wins, and the search
 //!    stops once a pose passes `early_stop_inliers`;
 //! 6. the perceptual-aliasing check ([`AliasingCheck`]): the query camera must be near one of
@@ -28,8 +29,9 @@ use super::config::RelocConfig;
 use super::map::LocalizationMap;
 use super::pnp::{solve_pnp, PnpPose};
 use super::prior::{CentreIndex, PositionPrior};
+use crate::features::lighterglue::LighterGluePool;
 use crate::features::matching::match_descriptors;
-use crate::features::{Extractor, Features, GrayImage, LocalFeatures, MatchConfig};
+use crate::features::{Extractor, FeatureKind, Features, GrayImage, LocalFeatures, MatchConfig};
 use crate::fusion::observations::camera_yaw;
 use crate::fusion::Fix;
 use crate::retrieval::{select_top, vlad};
@@ -202,6 +204,7 @@ pub struct Relocalizer {
     map: Arc<LocalizationMap>,
     config: RelocConfig,
     matching: MatchConfig,
+    lighterglue: Option<Arc<LighterGluePool>>,
     centres: CentreIndex,
     triangulated: Vec<Triangulated>,
 }
@@ -250,9 +253,36 @@ impl Relocalizer {
             map,
             config,
             matching,
+            lighterglue: None,
             centres,
             triangulated,
         })
+    }
+
+    /// Matches with LighterGlue instead of nearest neighbours: the query's keypoints against
+    /// all keypoints of each cluster image (the learned matcher uses them all as context),
+    /// keeping the matches whose database keypoint has a 3-D point; the match score stands
+    /// for the descriptor similarity.
+    ///
+    /// # Errors
+    /// [`Error::Config`] for a map of another feature than XFeat, or with
+    /// `match_cluster_points` (LighterGlue matches images, not point sets).
+    pub fn with_lighterglue(mut self, pool: Arc<LighterGluePool>) -> Result<Self> {
+        if self.map.feature_kind != FeatureKind::XFeat {
+            return Err(Error::Config(format!(
+                "LighterGlue matches XFeat features; the map was built with `{}`",
+                self.map.feature_model.name
+            )));
+        }
+        if self.config.match_cluster_points {
+            return Err(Error::Config(
+                "LighterGlue matches the query against cluster images, not against the \
+                 cluster's 3-D points (match_cluster_points)"
+                    .into(),
+            ));
+        }
+        self.lighterglue = Some(pool);
+        Ok(self)
     }
 
     /// The map.
@@ -551,6 +581,14 @@ impl Relocalizer {
                 "query descriptors are {}-D, the map's {dim}-D",
                 features.dim
             )));
+        }
+        if let Some(pool) = &self.lighterglue {
+            let db = &self.map.images[i];
+            let m = pool.match_features(features, &db.features)?;
+            return Ok(m
+                .iter()
+                .filter_map(|m| db.point_of_keypoint[m.b].map(|p| (m.a, p, m.score)))
+                .collect());
         }
         let m = match_descriptors(&features.descriptors, &tri.descriptors, dim, &self.matching)?;
         // Unit descriptors: |a - b|^2 = 2 - 2 a.b.

@@ -17,6 +17,8 @@ use reloc_pdr_core::relocalization::{
 };
 use reloc_pdr_core::trajectory::read_tum;
 use reloc_pdr_eval::localization::interpolate;
+
+use super::matcher::{self, Matcher};
 use reloc_pdr_maps::store::{query_camera, Map};
 
 /// Arguments of `reloc-pdr localize`.
@@ -105,6 +107,13 @@ pub struct Args {
     /// The local-feature ONNX model (default: .deps/models/<map's feature>.onnx).
     #[arg(long)]
     feature_model: Option<PathBuf>,
+    /// Matcher: mutual nearest neighbours with the map's feature preset, or XFeat's learned
+    /// LighterGlue (XFeat maps only; about a second per query on 2 cores).
+    #[arg(long, value_enum, default_value_t)]
+    matcher: Matcher,
+    /// The LighterGlue ONNX model (default: .deps/models/lighterglue.onnx, made by setup).
+    #[arg(long, value_name = "PATH")]
+    matcher_model: Option<PathBuf>,
 }
 
 fn log_path(out: &Path) -> PathBuf {
@@ -151,7 +160,11 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         a.max_distance_m = args.alias_distance;
         a.max_angle_deg = args.alias_angle;
     }
-    let reloc = Relocalizer::new(Arc::new(lmap), config)?;
+    let reloc = matcher::apply(
+        Relocalizer::new(Arc::new(lmap), config)?,
+        args.matcher,
+        args.matcher_model.as_deref(),
+    )?;
 
     let list = read_query_list(&args.images, args.image_root.as_deref())?;
     let list: Vec<_> = list.into_iter().step_by(args.every).collect();

@@ -8,6 +8,7 @@ pub mod eval_loc;
 pub mod fuse;
 pub mod localize;
 pub mod map_info;
+pub mod matcher;
 pub mod pairs;
 pub mod run;
 pub mod run_live;

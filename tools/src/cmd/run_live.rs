@@ -18,6 +18,7 @@ use reloc_pdr_maps::store::query_camera;
 use reloc_pdr_maps::store::Map;
 use serde::Serialize;
 
+use super::matcher::{self, Matcher};
 use super::run::{
     check_fusion_outputs, check_input_exists, fusion_setup, load_recording, ours_method,
     write_fusion_outputs, Args,
@@ -91,6 +92,13 @@ pub struct LiveArgs {
     /// (default: the relocalizer's, 150).
     #[arg(long, value_name = "N")]
     pub early_stop_inliers: Option<u32>,
+    /// With --map: matcher, mutual nearest neighbours or XFeat's learned LighterGlue (about a
+    /// second per photo on 2 cores; XFeat maps only).
+    #[arg(long, value_enum, default_value_t)]
+    pub matcher: Matcher,
+    /// With --map: the LighterGlue ONNX model (default: .deps/models/lighterglue.onnx).
+    #[arg(long, value_name = "PATH")]
+    pub matcher_model: Option<PathBuf>,
 }
 
 impl LiveArgs {
@@ -116,6 +124,8 @@ impl LiveArgs {
             ("--pnp-threshold", self.pnp_threshold.is_some()),
             ("--ambiguity-distance", self.ambiguity_distance.is_some()),
             ("--early-stop-inliers", self.early_stop_inliers.is_some()),
+            ("--matcher", self.matcher != Matcher::Nn),
+            ("--matcher-model", self.matcher_model.is_some()),
         ] {
             if given {
                 bail!("{flag} needs --map");
@@ -262,7 +272,11 @@ pub fn run_map(
         }
         reloc_config.ambiguity_m = (d > 0.0).then_some(d);
     }
-    let reloc = Arc::new(Relocalizer::new(Arc::new(lmap), reloc_config)?);
+    let reloc = Arc::new(matcher::apply(
+        Relocalizer::new(Arc::new(lmap), reloc_config)?,
+        live_args.matcher,
+        live_args.matcher_model.as_deref(),
+    )?);
     let mut extractor = ExtractorConfig::new(kind);
     extractor.model = live_args.feature_model.clone();
     let (n_workers, intra_threads) = worker_layout(live_args.threads, live.in_lockstep());

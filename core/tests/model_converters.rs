@@ -1,8 +1,10 @@
-//! `scripts/xfeat_to_onnx.py` (the torch-free XFeat checkpoint converter) from the outside:
-//! a conversion of the wheel's checkpoint reproduces `.deps/models/xfeat.onnx` byte for byte,
-//! and bad checkpoints give a clear error, exit status 1 and no output file.
+//! The torch-free checkpoint converters from the outside, `scripts/xfeat_to_onnx.py` and
+//! `scripts/lighterglue_to_onnx.py` (which reuses the first's checkpoint reader): a conversion
+//! of the wheel's checkpoint reproduces the model in `.deps/models/` byte for byte, and bad
+//! checkpoints give a clear error, exit status 1 and no output file.
 //!
-//! Needs what `scripts/setup.sh` installs: `.deps/onnx-venv` and `.deps/models/xfeat.pt`.
+//! Needs what `scripts/setup.sh` installs: `.deps/onnx-venv` and the wheel's checkpoints in
+//! `.deps/models/`.
 //! Without them the test skips when `RELOC_PDR_SHARED` is unset (a bare `cargo test`) and
 //! fails when it is set (CI, where setup has run).
 
@@ -34,9 +36,26 @@ fn setup_files() -> Option<(PathBuf, PathBuf)> {
     None
 }
 
-fn convert(python: &Path, checkpoint: &Path, out: &Path) -> Output {
+/// A converter script: its name (also the prefix of its errors) and the model setup makes.
+#[derive(Clone, Copy)]
+struct Converter {
+    script: &'static str,
+    model: &'static str,
+}
+
+const XFEAT: Converter = Converter {
+    script: "xfeat_to_onnx",
+    model: "xfeat.onnx",
+};
+
+const LIGHTERGLUE: Converter = Converter {
+    script: "lighterglue_to_onnx",
+    model: "lighterglue.onnx",
+};
+
+fn run_converter(c: Converter, python: &Path, checkpoint: &Path, out: &Path) -> Output {
     Command::new(python)
-        .arg(repo_root().join("scripts/xfeat_to_onnx.py"))
+        .arg(repo_root().join(format!("scripts/{}.py", c.script)))
         .arg("--checkpoint")
         .arg(checkpoint)
         .arg("--out")
@@ -59,9 +78,13 @@ fn python_run(python: &Path, code: &str, args: &[&Path]) {
 /// The converter must refuse `checkpoint` with exit 1, an error naming it and `expected`, and
 /// leave nothing in the output directory.
 fn assert_refused(python: &Path, checkpoint: &Path, expected: &str) {
+    assert_refused_by(XFEAT, python, checkpoint, expected);
+}
+
+fn assert_refused_by(c: Converter, python: &Path, checkpoint: &Path, expected: &str) {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("models/xfeat.onnx");
-    let result = convert(python, checkpoint, &out);
+    let out = dir.path().join("models").join(c.model);
+    let result = run_converter(c, python, checkpoint, &out);
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert_eq!(
         result.status.code(),
@@ -70,7 +93,7 @@ fn assert_refused(python: &Path, checkpoint: &Path, expected: &str) {
         checkpoint.display()
     );
     assert!(
-        stderr.contains("xfeat_to_onnx: error:")
+        stderr.contains(&format!("{}: error:", c.script))
             && stderr.contains(&checkpoint.display().to_string())
             && stderr.contains(expected),
         "{}: expected an error naming the file and '{expected}', got: {stderr}",
@@ -89,27 +112,50 @@ fn assert_refused(python: &Path, checkpoint: &Path, expected: &str) {
     );
 }
 
+/// Converting `checkpoint` with `c` gives the model setup installed, byte for byte.
+fn assert_reproduces_setup_model(c: Converter, python: &Path, checkpoint: &Path) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join(c.model);
+    let result = run_converter(c, python, checkpoint, &out);
+    assert!(
+        result.status.success(),
+        "{} failed: {}",
+        c.script,
+        String::from_utf8_lossy(&result.stderr)
+    );
+    let ours = std::fs::read(&out).unwrap();
+    let installed = repo_root().join(".deps/models").join(c.model);
+    let installed = std::fs::read(&installed)
+        .unwrap_or_else(|e| panic!("{}: {e}: run scripts/setup.sh", installed.display()));
+    assert!(
+        ours == installed,
+        "the output of {} differs from .deps/models/{}: the conversion is not deterministic, \
+         or the converter changed since scripts/setup.sh last ran (run it again)",
+        c.script,
+        c.model
+    );
+}
+
 #[test]
 fn converting_the_wheel_checkpoint_reproduces_the_setup_model() {
     let Some((python, checkpoint)) = setup_files() else {
         return;
     };
+    assert_reproduces_setup_model(XFEAT, &python, &checkpoint);
+}
+
+#[test]
+fn lighterglue_conversion_reproduces_the_setup_model_and_refuses_other_checkpoints() {
+    let Some((python, xfeat)) = setup_files() else {
+        return;
+    };
+    let checkpoint = repo_root().join(".deps/models/xfeat-lighterglue.pt");
+    assert_reproduces_setup_model(LIGHTERGLUE, &python, &checkpoint);
+    assert_refused_by(LIGHTERGLUE, &python, &xfeat, "not a checkpoint of LighterGlue");
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("xfeat.onnx");
-    let result = convert(&python, &checkpoint, &out);
-    assert!(
-        result.status.success(),
-        "conversion failed: {}",
-        String::from_utf8_lossy(&result.stderr)
-    );
-    let ours = std::fs::read(&out).unwrap();
-    let installed = std::fs::read(repo_root().join(".deps/models/xfeat.onnx"))
-        .expect(".deps/models/xfeat.onnx: run scripts/setup.sh");
-    assert!(
-        ours == installed,
-        "the converter's output differs from .deps/models/xfeat.onnx: the conversion is not \
-         deterministic, or the converter changed since scripts/setup.sh last ran (run it again)"
-    );
+    let text = dir.path().join("text.pt");
+    std::fs::write(&text, "not a checkpoint\n").unwrap();
+    assert_refused_by(LIGHTERGLUE, &python, &text, "not a PyTorch zip checkpoint");
 }
 
 #[test]
@@ -169,7 +215,7 @@ fn bad_checkpoints_are_refused_with_a_clear_error() {
     // A valid PyTorch state dict of another network (the wheel's LighterGlue matcher).
     let lighterglue = repo_root().join(".deps/models/xfeat-lighterglue.pt");
     if lighterglue.is_file() {
-        assert_refused(&python, &lighterglue, "not an XFeat checkpoint");
+        assert_refused(&python, &lighterglue, "not a checkpoint of XFeat");
     }
 }
 
