@@ -57,9 +57,11 @@ pub struct Args {
     /// Relocalization worker threads.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
-    /// Send the fused estimate as a position prior with each photo.
+    /// Relocalize without the position prior (the paper's retrieval over the whole map). By
+    /// default each photo goes with the fused estimate as a prior (`run --map --prior`): fewer
+    /// wrong places, higher recall and lower latency on corridor, overcast and night.
     #[arg(long)]
-    pub prior: bool,
+    pub no_prior: bool,
     /// Image size WIDTHxHEIGHT of the scenario (default: the world's camera).
     #[arg(long)]
     pub size: Option<String>,
@@ -277,7 +279,7 @@ fn run_one(args: &Args, sc: DemoScenario, dir: &Path) -> Result<(String, Value)>
             "--threads".into(),
             args.threads.to_string(),
         ];
-        if args.prior {
+        if !args.no_prior {
             argv.push("--prior".into());
         }
         if let Some(m) = &args.feature_model {
@@ -367,7 +369,7 @@ fn report(
     let live = &summary["live"];
     let mut md = format!(
         "## {} (seed {})\n\nWalk: {:.1} m in {:.1} s, {} steps, {} photos in the stream. \
-         Map: {} mapping images. Ours = `{}` (the default fusion model).\n\n",
+         Map: {} mapping images. Ours = `{}` (the default fusion model). Relocalization {}.\n\n",
         sc.name(),
         args.seed,
         scenario_json["walk_length_m"].as_f64().unwrap_or(f64::NAN),
@@ -378,6 +380,11 @@ fn report(
         live["photos"],
         scenario_json["mapping_images"],
         ours_file.trim_end_matches(".csv"),
+        if args.no_prior {
+            "over the whole map (`--no-prior`, the paper's retrieval)"
+        } else {
+            "with the fused estimate as a position prior (`run --map --prior`)"
+        },
     );
     let mut metrics = serde_json::Map::new();
     for (what, folder, out) in evals {
@@ -442,6 +449,7 @@ fn report(
         "scenario": sc.name(),
         "seed": args.seed,
         "ours_method": ours_label,
+        "prior": !args.no_prior,
         "labels": ["PDR", "DW-PDR/vision", "Ours"],
         "evaluations": Value::Object(metrics),
         "run": summary,
