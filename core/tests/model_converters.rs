@@ -151,7 +151,12 @@ fn lighterglue_conversion_reproduces_the_setup_model_and_refuses_other_checkpoin
     };
     let checkpoint = repo_root().join(".deps/models/xfeat-lighterglue.pt");
     assert_reproduces_setup_model(LIGHTERGLUE, &python, &checkpoint);
-    assert_refused_by(LIGHTERGLUE, &python, &xfeat, "not a checkpoint of LighterGlue");
+    assert_refused_by(
+        LIGHTERGLUE,
+        &python,
+        &xfeat,
+        "not a checkpoint of LighterGlue",
+    );
     let dir = tempfile::tempdir().unwrap();
     let text = dir.path().join("text.pt");
     std::fs::write(&text, "not a checkpoint\n").unwrap();

@@ -191,10 +191,11 @@ impl Correspondences {
     }
 }
 
-/// Per database image: the descriptors of its triangulated keypoints and their 3-D points.
+/// Per database image: its triangulated keypoints (with descriptors and the image size) and
+/// their 3-D points, `points[k]` for keypoint `k` of `features`.
 #[derive(Debug)]
 struct Triangulated {
-    descriptors: Vec<f32>,
+    features: Features,
     points: Vec<u32>,
 }
 
@@ -230,20 +231,23 @@ impl Relocalizer {
             .images
             .iter()
             .map(|im| {
-                let dim = im.features.dim;
-                let mut descriptors = Vec::new();
+                let f = &im.features;
+                let mut features = Features {
+                    keypoints: Vec::new(),
+                    descriptors: Vec::new(),
+                    dim: f.dim,
+                    width: f.width,
+                    height: f.height,
+                };
                 let mut points = Vec::new();
                 for (k, p) in im.point_of_keypoint.iter().enumerate() {
                     if let Some(p) = p {
-                        descriptors
-                            .extend_from_slice(&im.features.descriptors[k * dim..(k + 1) * dim]);
+                        features.keypoints.push(f.keypoints[k]);
+                        features.descriptors.extend_from_slice(f.descriptor(k));
                         points.push(*p);
                     }
                 }
-                Triangulated {
-                    descriptors,
-                    points,
-                }
+                Triangulated { features, points }
             })
             .collect();
         let matching = config
@@ -260,9 +264,9 @@ impl Relocalizer {
     }
 
     /// Matches with LighterGlue instead of nearest neighbours: the query's keypoints against
-    /// all keypoints of each cluster image (the learned matcher uses them all as context),
-    /// keeping the matches whose database keypoint has a 3-D point; the match score stands
-    /// for the descriptor similarity.
+    /// the triangulated keypoints of each cluster image, as nearest neighbours match (all
+    /// keypoints as context took 1.5-2x as long on `night`, for about the same recall); the match
+    /// score stands for the descriptor similarity.
     ///
     /// # Errors
     /// [`Error::Config`] for a map of another feature than XFeat, or with
@@ -549,7 +553,7 @@ impl Relocalizer {
                     None => {
                         slot.insert(p, points.len());
                         points.push(p);
-                        descriptors.extend_from_slice(&tri.descriptors[k * dim..(k + 1) * dim]);
+                        descriptors.extend_from_slice(tri.features.descriptor(k));
                         seen_by.push(vec![i]);
                     }
                 }
@@ -583,14 +587,15 @@ impl Relocalizer {
             )));
         }
         if let Some(pool) = &self.lighterglue {
-            let db = &self.map.images[i];
-            let m = pool.match_features(features, &db.features)?;
-            return Ok(m
-                .iter()
-                .filter_map(|m| db.point_of_keypoint[m.b].map(|p| (m.a, p, m.score)))
-                .collect());
+            let m = pool.match_features(features, &tri.features)?;
+            return Ok(m.iter().map(|m| (m.a, tri.points[m.b], m.score)).collect());
         }
-        let m = match_descriptors(&features.descriptors, &tri.descriptors, dim, &self.matching)?;
+        let m = match_descriptors(
+            &features.descriptors,
+            &tri.features.descriptors,
+            dim,
+            &self.matching,
+        )?;
         // Unit descriptors: |a - b|^2 = 2 - 2 a.b.
         Ok(m.iter()
             .map(|m| (m.a, tri.points[m.b], 1.0 - 0.5 * m.distance * m.distance))
