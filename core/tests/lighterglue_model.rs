@@ -79,15 +79,12 @@ fn matches_equal_the_reference_lighterglue_on_real_features() {
     let a = features(&floats, &mut at, m, w, h);
     let b = features(&floats, &mut at, n, w, h);
 
-    let want: Vec<i64> = meta["matches0"]
-        .as_array()
-        .unwrap()
+    let values = |k: &str| meta[k].as_array().unwrap().clone();
+    let want: Vec<i64> = values("matches0")
         .iter()
         .map(|v| v.as_i64().unwrap())
         .collect();
-    let want_scores: Vec<f64> = meta["scores0"]
-        .as_array()
-        .unwrap()
+    let want_scores: Vec<f64> = values("scores0")
         .iter()
         .map(|v| v.as_f64().unwrap())
         .collect();
