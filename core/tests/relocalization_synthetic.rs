@@ -10,6 +10,7 @@ use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vecto
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use reloc_pdr_core::features::lighterglue::{self, LighterGluePool};
 use reloc_pdr_core::features::{FeatureKind, Features, Keypoint};
 use reloc_pdr_core::relocalization::{
     AliasingCheck, DbImage, FeatureModelId, LocalizationMap, PositionPrior, QueryCamera,
@@ -392,6 +393,43 @@ fn bad_maps_and_configs_are_errors() {
         .unwrap_err()
         .to_string();
     assert!(msg.contains("db000.png"), "{msg}");
+}
+
+#[test]
+fn lighterglue_is_refused_for_other_features_and_for_point_matching() {
+    let model = lighterglue::default_model_path();
+    if !model.is_file() {
+        assert!(
+            std::env::var_os("RELOC_PDR_SHARED").is_none(),
+            "{} is missing: run scripts/setup.sh",
+            model.display()
+        );
+        eprintln!("skipping: {} is missing", model.display());
+        return;
+    }
+    let pool = Arc::new(LighterGluePool::new(&model, 1).unwrap());
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let s = scene(&mut rng);
+    let map = build_map(&s, &mut rng);
+    let reloc = |map: &LocalizationMap, config: RelocConfig| {
+        Relocalizer::new(Arc::new(map.clone()), config)
+            .unwrap()
+            .with_lighterglue(pool.clone())
+    };
+    assert!(reloc(&map, RelocConfig::default()).is_ok());
+    let points = RelocConfig {
+        match_cluster_points: true,
+        ..RelocConfig::default()
+    };
+    let msg = reloc(&map, points).unwrap_err().to_string();
+    assert!(msg.contains("match_cluster_points"), "{msg}");
+    let mut superpoint = map;
+    superpoint.feature_kind = FeatureKind::SuperPoint;
+    superpoint.feature_model.name = "superpoint".into();
+    let msg = reloc(&superpoint, RelocConfig::default())
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("XFeat") && msg.contains("superpoint"), "{msg}");
 }
 
 #[test]

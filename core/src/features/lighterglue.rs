@@ -200,11 +200,6 @@ impl LighterGluePool {
         })
     }
 
-    /// The model file.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     /// [`LighterGlue::match_features`] on a free session.
     ///
     /// # Errors

@@ -17,9 +17,9 @@ use reloc_pdr_core::relocalization::{
 };
 use reloc_pdr_core::trajectory::read_tum;
 use reloc_pdr_eval::localization::interpolate;
+use reloc_pdr_maps::store::{query_camera, Map};
 
 use super::matcher::{self, Matcher};
-use reloc_pdr_maps::store::{query_camera, Map};
 
 /// Arguments of `reloc-pdr localize`.
 #[derive(Debug, clap::Args)]
