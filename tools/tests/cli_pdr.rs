@@ -186,11 +186,10 @@ fn humolire_walk_runs_and_calibration_reproduces_the_known_length() {
         "--out-config",
         s(&cfg),
     ]));
-    // The similarity fit (the default of `calibrate`): K from the scale of a robust similarity
-    // between PDR and the markers; larger than the length fit where the route turns between
-    // markers.
+    // The local fit (the default of `calibrate`): K from the scales of the similarities between
+    // consecutive markers; larger than the length fit where the route turns between markers.
     println!("{stdout}");
-    let similarity = PdrConfig::load(&cfg).unwrap().step_length.k;
+    let local = PdrConfig::load(&cfg).unwrap().step_length.k;
     let stdout = ok(&reloc_pdr(&[
         "calibrate",
         "--imu",
@@ -204,13 +203,13 @@ fn humolire_walk_runs_and_calibration_reproduces_the_known_length() {
     ]));
     println!("{stdout}");
     let fitted = PdrConfig::load(&cfg).unwrap();
-    // The shipped default K is the similarity fit on this walk (the fits are one pass: the
-    // step length is linear in K, so refitting from the default K gives it back).
+    // The shipped default K is the local fit on this walk (the fits are one pass: the step
+    // length is linear in K, so refitting from the default K gives it back).
     assert!(
-        (similarity - PdrConfig::default().step_length.k).abs() < 1e-4,
-        "{similarity}"
+        (local - PdrConfig::default().step_length.k).abs() < 1e-4,
+        "{local}"
     );
-    assert!(similarity > fitted.step_length.k, "{similarity}");
+    assert!(local > fitted.step_length.k, "{local}");
     let (out, tum) = (dir.path().join("traj.csv"), dir.path().join("traj.tum"));
     let output = reloc_pdr(&[
         "run",

@@ -14,7 +14,7 @@
 //! peak_window_s = 0.6        # s: sliding window of the local-maximum check
 //!
 //! [step_length]
-//! k = 0.5233                 # Weinberg K (eq. 2), m / (m/s²)^(1/4)
+//! k = 0.5109                 # Weinberg K (eq. 2), m / (m/s²)^(1/4)
 //! vertical_cutoff_hz = 3.0   # Hz: low-pass on the vertical acceleration of eq. 2
 //!
 //! [heading]
@@ -165,14 +165,14 @@ pub struct StepLengthConfig {
 }
 
 /// Weinberg K for humolire user 1 (186 cm, OnePlus A6010 in the hand), fitted with the other
-/// defaults by `reloc-pdr calibrate --fit similarity --imu ../shared/data/humolire/user1/weinberg_1f
-/// --reference ../shared/data/humolire/user1/weinberg_1f --out-config k.toml`: the scale of a
-/// trimmed 2-D similarity between PDR at the marker times and the markers (19 of 27 markers
-/// kept, residual RMS 0.77 m). The earlier length fit (0.4741) matched the polyline through the
-/// markers, which cuts the corners: with it the sim2 scale of PDR to all markers was 1.14 / 1.09
-/// / 1.08 on square_2x / straight / weinberg_1f, with this K 1.037 / 0.988 / 0.980 (training
-/// figures: weinberg_1f is the calibration walk; the trimmed fit drops its drifting end).
-pub const DEFAULT_WEINBERG_K: f64 = 0.5233;
+/// defaults by `reloc-pdr calibrate --imu ../shared/data/humolire/user1/weinberg_1f --reference
+/// ../shared/data/humolire/user1/weinberg_1f --out-config k.toml` (`--fit local`): the robust
+/// scale of the local similarities between consecutive markers, 26 of 26 marker pairs kept. A
+/// training figure: weinberg_1f is the calibration walk. The earlier fits were biased: the
+/// length fit (0.4741) matched the polyline through the markers, which cuts the corners, and the
+/// trimmed similarity over the whole walk (0.5233) took part of PDR's heading drift for scale
+/// (the sim2 scale of PDR to all of this walk's markers was 0.979 with it).
+pub const DEFAULT_WEINBERG_K: f64 = 0.5109;
 
 /// Default cut-off of the vertical-acceleration low-pass, Hz.
 pub const DEFAULT_VERTICAL_CUTOFF_HZ: f64 = 3.0;

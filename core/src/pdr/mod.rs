@@ -41,7 +41,8 @@ pub use config::{
     AttitudeConfig, HeadingConfig, HeadingMode, PdrConfig, StepDetectionConfig, StepLengthConfig,
 };
 pub use step_length::{
-    calibrate_k, calibrate_k_similarity, KCalibration, KSimilarity, PathSegment,
+    calibrate_k, calibrate_k_local, calibrate_k_similarity, KCalibration, KLocal, KSimilarity,
+    PathSegment,
 };
 
 use crate::imu::{ImuRecording, ImuSample};

@@ -231,6 +231,95 @@ pub fn calibrate_k_similarity(
     })
 }
 
+/// Result of fitting K by the scales of the local similarities between consecutive markers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KLocal {
+    /// Fitted Weinberg K (`k_used` times `scale`), m / (m/s²)^(1/4).
+    pub k: f64,
+    /// Σ marker chord / Σ PDR chord over the kept pairs.
+    pub scale: f64,
+    /// Pairs of consecutive markers inside the PDR span, both chords long enough.
+    pub pairs: usize,
+    /// Pairs kept by the robust fit.
+    pub inliers: usize,
+    /// Robust spread (1.4826 x MAD) of the per-pair scales.
+    pub spread: f64,
+}
+
+/// A pair of consecutive markers enters the local fit when both chords are at least this long,
+/// metres (the marker time's uncertainty, a few decimetres of walking, stays under 10 %).
+const LOCAL_MIN_CHORD_M: f64 = 2.0;
+/// A pair is kept while its scale is within this many robust spreads of the median ...
+const LOCAL_TRIM_SPREADS: f64 = 3.0;
+/// ... or within this fraction of it, whichever is wider.
+const LOCAL_TRIM_FLOOR: f64 = 0.05;
+
+/// Fits K from the local similarities of PDR to the markers (`[t, x, y]`): for each pair of
+/// consecutive markers, the 2-D similarity that maps the PDR positions at the two marker times
+/// onto the two markers has the scale `|Δmarker| / |ΔPDR|` (the chords between the two times;
+/// the walk between them, corners included, is the same for both). Pairs whose scale is more
+/// than 3 robust spreads (and 5 %) from the median are dropped (a mistimed marker, a missed
+/// step); `K = k_used · Σ|Δmarker| / Σ|ΔPDR|` over the rest. Unlike one similarity over the whole
+/// walk, the heading drift PDR accumulates (it bends the walk, and a global fit takes part of the
+/// bend for scale) does not enter: each chord only sees the drift of its own segment.
+///
+/// # Errors
+/// [`Error::Config`] when `k_used` is not positive or fewer than 3 pairs of consecutive markers
+/// inside the PDR span have chords of at least 2 m.
+pub fn calibrate_k_local(steps: &[Step], k_used: f64, markers: &[[f64; 3]]) -> Result<KLocal> {
+    if !(k_used.is_finite() && k_used > 0.0) {
+        return Err(Error::Config(format!(
+            "calibration: K used must be positive, got {k_used}"
+        )));
+    }
+    let inside: Vec<([f64; 2], [f64; 2])> = markers
+        .iter()
+        .filter_map(|m| pdr_position_at(steps, m[0]).map(|p| (p, [m[1], m[2]])))
+        .collect();
+    let chord = |a: [f64; 2], b: [f64; 2]| (b[0] - a[0]).hypot(b[1] - a[1]);
+    let pairs: Vec<(f64, f64)> = inside
+        .windows(2)
+        .map(|w| (chord(w[0].1, w[1].1), chord(w[0].0, w[1].0)))
+        .filter(|(m, p)| *m >= LOCAL_MIN_CHORD_M && *p >= LOCAL_MIN_CHORD_M)
+        .collect();
+    if pairs.len() < 3 {
+        return Err(Error::Config(format!(
+            "calibration: {} pairs of consecutive markers inside the PDR span have chords of at \
+             least {LOCAL_MIN_CHORD_M} m, at least 3 are needed",
+            pairs.len()
+        )));
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        }
+    };
+    let scales: Vec<f64> = pairs.iter().map(|(m, p)| m / p).collect();
+    let mid = median(scales.clone());
+    let spread = 1.4826 * median(scales.iter().map(|s| (s - mid).abs()).collect());
+    let limit = (LOCAL_TRIM_SPREADS * spread).max(LOCAL_TRIM_FLOOR * mid);
+    let (mut sum_m, mut sum_p, mut inliers) = (0.0, 0.0, 0);
+    for ((m, p), s) in pairs.iter().zip(&scales) {
+        if (s - mid).abs() <= limit {
+            sum_m += m;
+            sum_p += p;
+            inliers += 1;
+        }
+    }
+    let scale = sum_m / sum_p;
+    Ok(KLocal {
+        k: k_used * scale,
+        scale,
+        pairs: pairs.len(),
+        inliers,
+        spread,
+    })
+}
+
 #[allow(clippy::unwrap_used)] // tests fail loudly on purpose
 #[cfg(test)]
 mod tests {
@@ -336,5 +425,48 @@ mod tests {
         assert!((c.k - 0.5).abs() < 1e-9);
         assert_eq!((c.markers, c.inliers), (10, 9));
         assert!(calibrate_k_similarity(&steps, 0.45, &markers[..2]).is_err());
+    }
+    /// PDR bends (a heading drift of 0.3 degrees per step) and walks at 0.9 of the true length;
+    /// one marker is mistimed. The local fit finds 1/0.9; the global similarity does not.
+    #[test]
+    fn local_calibration_ignores_heading_drift_and_drops_a_mistimed_marker() {
+        let drift = 0.3f64.to_radians();
+        let mut steps = Vec::new();
+        let (mut tx, mut ty, mut px, mut py) = (0.0, 0.0, 0.0, 0.0);
+        let mut truth = Vec::new();
+        for i in 0..200usize {
+            // The true walk: a square spiral of straight legs of 40 steps, 0.7 m each.
+            let leg = (i / 40) as f64 * std::f64::consts::FRAC_PI_2;
+            tx += 0.7 * leg.cos();
+            ty += 0.7 * leg.sin();
+            let h = leg + drift * i as f64;
+            px += 0.63 * h.cos();
+            py += 0.63 * h.sin();
+            truth.push([tx, ty]);
+            steps.push(Step {
+                t: i as f64,
+                step: i,
+                x: px,
+                y: py,
+                heading: h,
+                step_length: 0.63,
+            });
+        }
+        let mut markers: Vec<[f64; 3]> = (0..20)
+            .map(|k| {
+                let i = k * 10 + 5;
+                [i as f64, truth[i][0], truth[i][1]]
+            })
+            .collect();
+        markers[7][0] += 4.0;
+        let c = calibrate_k_local(&steps, 0.45, &markers).unwrap();
+        assert!((c.scale - 1.0 / 0.9).abs() < 2e-3, "{c:?}");
+        assert!((c.k - 0.5).abs() < 1e-3, "{c:?}");
+        assert_eq!(c.pairs, 19);
+        assert!(c.inliers <= 17, "{c:?}");
+        let global = calibrate_k_similarity(&steps, 0.45, &markers).unwrap();
+        assert!((global.scale - 1.0 / 0.9).abs() > 0.01, "{global:?}");
+        assert!(calibrate_k_local(&steps, 0.45, &markers[..3]).is_err());
+        assert!(calibrate_k_local(&steps, 0.0, &markers).is_err());
     }
 }

@@ -1,10 +1,14 @@
 //! `reloc-pdr calibrate`: Fit the Weinberg step-length coefficient K on a walk with markers.
 //!
-//! PDR runs with the base config (`--config` or the defaults). `--fit similarity` (the default,
-//! `reloc_pdr_core::pdr::calibrate_k_similarity`): K = K_used times the scale of a robust 2-D
-//! similarity between the PDR positions at the marker times and the markers (for a humolire
-//! folder the start position, then marker 0, 1, ...; for a marker CSV `t,x,y[,id]` the
-//! markers). `--fit length` (`calibrate_k`): K = length of the polyline through the markers /
+//! PDR runs with the base config (`--config` or the defaults). `--fit local` (the default,
+//! `reloc_pdr_core::pdr::calibrate_k_local`): K = K_used times the robust scale of the local
+//! similarities between consecutive markers (marker chord over PDR chord between the two marker
+//! times), which the heading drift of PDR does not bias. `--fit similarity`
+//! (`calibrate_k_similarity`): K = K_used times the scale of one robust 2-D similarity between
+//! the PDR positions at the marker times and all the markers; PDR's heading drift bends the walk
+//! and enters that scale (2 % on humolire `weinberg_1f`). The markers are, for a humolire folder,
+//! the start position, then marker 0, 1, ...; for a marker CSV `t,x,y[,id]` its rows.
+//! `--fit length` (`calibrate_k`): K = length of the polyline through the markers /
 //! Σ (a_z,max − a_z,min)^(1/4) over the steps in the walked span; it comes out short where the
 //! route turns between two markers (the polyline cuts the corner). The full effective config
 //! with that K is written to `--out-config`; `run --config` uses it.
@@ -15,7 +19,9 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use reloc_pdr_core::imu::ImuFormat;
 use reloc_pdr_core::io::write_atomic;
-use reloc_pdr_core::pdr::{calibrate_k, calibrate_k_similarity, PathSegment, PdrConfig};
+use reloc_pdr_core::pdr::{
+    calibrate_k, calibrate_k_local, calibrate_k_similarity, PathSegment, PdrConfig,
+};
 use reloc_pdr_core::Error;
 use reloc_pdr_eval::reference::{load_reference, Reference, ReferenceFormat};
 
@@ -46,14 +52,18 @@ pub struct Args {
     /// Where to write the full effective config with the fitted K.
     #[arg(long, value_name = "CFG.toml")]
     pub out_config: PathBuf,
-    /// How K is fitted: the scale of a robust similarity to the markers, or the polyline length.
-    #[arg(long, value_enum, default_value_t = Fit::Similarity)]
+    /// How K is fitted: local similarities between consecutive markers, one similarity to all
+    /// markers, or the polyline length.
+    #[arg(long, value_enum, default_value_t = Fit::Local)]
     pub fit: Fit,
 }
 
 /// `--fit`: what K is fitted to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Fit {
+    /// Marker positions, pair by pair: the robust scale of the similarities between consecutive
+    /// markers (marker chord / PDR chord).
+    Local,
     /// Marker positions: the scale of a robust 2-D similarity between PDR and the markers.
     Similarity,
     /// The polyline length through the markers.
@@ -79,6 +89,7 @@ pub fn execute(args: Args) -> Result<()> {
 
     let recording = load_recording(&args.imu, args.imu_format, args.rate)?;
     let steps = run_pdr_with_progress(&base, &recording)?;
+    let markers: Vec<[f64; 3]> = reference.points.iter().map(|p| [p.t, p.x, p.y]).collect();
     let (k, description) = match args.fit {
         Fit::Length => {
             let fit = calibrate_k(&steps, base.step_length.k, &segments)
@@ -92,8 +103,19 @@ pub fn execute(args: Args) -> Result<()> {
                 ),
             )
         }
+        Fit::Local => {
+            let fit = calibrate_k_local(&steps, base.step_length.k, &markers)
+                .with_context(|| format!("cannot fit K on {}", args.imu.display()))?;
+            (
+                fit.k,
+                format!(
+                    "local similarity scale {:.4} x K used {:.4}, {} of {} marker pairs kept, \
+                     per-pair spread {:.3}",
+                    fit.scale, base.step_length.k, fit.inliers, fit.pairs, fit.spread
+                ),
+            )
+        }
         Fit::Similarity => {
-            let markers: Vec<[f64; 3]> = reference.points.iter().map(|p| [p.t, p.x, p.y]).collect();
             let fit = calibrate_k_similarity(&steps, base.step_length.k, &markers)
                 .with_context(|| format!("cannot fit K on {}", args.imu.display()))?;
             (
