@@ -3,7 +3,11 @@
 
 The factor log (docs/FORMATS.md, "Observations and factor log") has the header
 `kind,i,j,z0,z1,s0,s1,robust,c` and rows `prior2` (PriorFactorPoint2), `between2`
-(BetweenFactorPoint2) and `update`. Noise models are `noiseModel.Diagonal.Sigmas([s0, s1])`,
+(BetweenFactorPoint2), `update`, and the rows that only reloc-pdr's own solver reads or that
+have no ISAM2 equivalent: `solver` (reloc-pdr's solver settings; ISAM2 takes the options below
+instead), `init2` (the initial value of the node the next `between2` introduces, used here too)
+and `converge` (the final convergence pass: the `--final-updates` empty updates run there, or at
+the end of a log without it). Noise models are `noiseModel.Diagonal.Sigmas([s0, s1])`,
 wrapped in `noiseModel.Robust.Create(mEstimator.<Kernel>.Create(c), ...)` unless `robust` is
 `none`. A new node is initialised as `reloc-pdr fuse` does: at the prior's value when a prior
 introduces it, else at the current estimate of the previous node plus the between increment.
@@ -75,6 +79,7 @@ def main():
     n_vars = 0
     n_factors = 0
     micros = []
+    converged = False
 
     def current(i):
         if i in pending:
@@ -113,6 +118,14 @@ def main():
                 graph.add(gtsam.BetweenFactorPoint2(
                     i, j, d, noise(float(row[5]), float(row[6]), "none", 0.0)))
                 n_factors += 1
+            elif kind == "init2":
+                introduce(int(row[1]), np.array([float(row[3]), float(row[4])]))
+            elif kind == "solver":
+                pass
+            elif kind == "converge":
+                for _ in range(args.final_updates):
+                    isam.update()
+                converged = True
             elif kind == "update":
                 start = time.perf_counter()
                 isam.update(graph, values)
@@ -122,8 +135,9 @@ def main():
                 pending.clear()
             else:
                 sys.exit(f"{args.factor_log}:{line}: unknown kind {kind!r}")
-    for _ in range(args.final_updates):
-        isam.update()
+    if not converged:
+        for _ in range(args.final_updates):
+            isam.update()
 
     est = isam.calculateEstimate()
     with open(args.out, "w") as f:

@@ -8,6 +8,7 @@ use std::path::Path;
 
 use nalgebra::SVector;
 use reloc_pdr_core::fusion::batch::{self, BatchConfig};
+use reloc_pdr_core::fusion::factor_log::LogRow;
 use reloc_pdr_core::fusion::factors::{
     heading_state, HeadingState, HeadingStep, HeadingUnary, PositionFix, RatePrior, ScalePrior,
     YawFix,
@@ -64,7 +65,13 @@ fn paper_model_incremental_equals_batch_within_a_millimetre() {
             true,
         )
         .unwrap();
-        let rows = out.factor_log.unwrap();
+        // The incremental updates only: the final convergence pass left out.
+        let rows: Vec<LogRow> = out
+            .factor_log
+            .unwrap()
+            .into_iter()
+            .filter(|r| !matches!(r, LogRow::Converge { .. }))
+            .collect();
         let (mut s, _) = replay_into(&rows, config.smoother, Path::new("<log>")).unwrap();
         let incremental = s.estimates();
         let guess: Vec<SVector<f64, 2>> = dead_reckoning(&stream)

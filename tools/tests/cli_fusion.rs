@@ -103,7 +103,10 @@ fn fuse_replays_a_log_and_prints_timing_json() {
     let updates = stats["n_updates"].as_u64().unwrap();
     assert!((899..=1199).contains(&updates), "{updates} updates");
     let est = read_estimates(&out);
-    assert!(max_gap(&est, &engine) < 1e-3);
+    // The log holds the solver settings, the first node's initial value and the final
+    // convergence pass: `fuse` gives `run`'s estimate bit for bit.
+    let gap = max_gap(&est, &engine);
+    assert_eq!(gap, 0.0, "fuse vs run: max gap {gap:e} m");
 }
 
 #[test]
@@ -160,22 +163,15 @@ fn gtsam_isam2_agrees_within_a_millimetre() {
     let dir = tempfile::tempdir().unwrap();
     // GTSAM weighs a new robust factor at the current estimate: both sides use that rule here
     // (`new_factor_weight = at_estimate`; the default of `run` and `fuse` is `least_squares`).
+    // The log's `solver` row carries it to `fuse`.
     let mut config = FusionConfig::default();
     config.smoother.new_factor_weight = NewFactorWeight::AtEstimate;
-    let toml = dir.path().join("at_estimate.toml");
-    std::fs::write(
-        &toml,
-        "[fusion.smoother]\nnew_factor_weight = \"at_estimate\"\n",
-    )
-    .unwrap();
     for (steps, outliers) in [(600, 0.0), (600, 0.3), (3000, 0.1)] {
         let (log, _) = synthetic_log(dir.path(), steps, outliers, &config);
         let ours = dir.path().join("ours.csv");
         let theirs = dir.path().join("gtsam.csv");
         let o = bin()
-            .args(["fuse", "--config"])
-            .arg(&toml)
-            .arg("--factor-log")
+            .args(["fuse", "--factor-log"])
             .arg(&log)
             .arg("--out")
             .arg(&ours)

@@ -5,7 +5,15 @@
 //! - `prior2,i,,x,y,sx,sy,ROBUST,C`: a Point2 prior/fix on node `i` (a GTSAM `PriorFactorPoint2`
 //!   with `Diagonal.Sigmas([sx, sy])`, wrapped in `Robust(ROBUST(C))` unless ROBUST is `none`);
 //! - `between2,i,j,dx,dy,sx,sy,none,`: `x_j - x_i = [dx, dy]` (`BetweenFactorPoint2`);
-//! - `update,i,,,,,,,`: run one solver update; `i` is the newest node.
+//! - `update,i,,,,,,,`: run one solver update; `i` is the newest node;
+//! - `solver,,,RT,WT,FT,ITER,NEW,`: the settings of the solver that made the log (first row):
+//!   [`SmootherConfig`]'s relinearize, weight and wildfire thresholds, iterations per update,
+//!   and the weight new robust factors start with (`at_estimate|least_squares`);
+//! - `init2,i,,x,y,,,,`: node `i` is introduced at `[x, y]` by the `between2` that follows (the
+//!   first node of a rebuilt graph), instead of at the origin;
+//! - `converge,i,,TOL,PASSES,,,,`: the final convergence pass
+//!   ([`super::smoother::ChainSmoother::converge`] with that tolerance and at most that many
+//!   passes).
 //!
 //! ROBUST is one of `none|tukey|huber|cauchy`, C the kernel constant on the whitened residual
 //! (empty for `none`). Numbers are written in Rust's shortest round-trip form, so a reader gets
@@ -17,6 +25,7 @@ use std::io::Write;
 use std::path::Path;
 
 use super::robust::{Kernel, KernelKind};
+use super::smoother::SmootherConfig;
 use crate::io::{csv_with_header, parse_f64, write_atomic};
 use crate::{Error, Result};
 
@@ -52,6 +61,24 @@ pub enum LogRow {
     Update {
         /// Newest node.
         i: usize,
+    },
+    /// The solver settings the log was made with.
+    Solver(SmootherConfig),
+    /// The initial value of node `i`, introduced by the next `between2`.
+    Init2 {
+        /// Node.
+        i: usize,
+        /// Initial value, metres.
+        x: [f64; 2],
+    },
+    /// The final convergence pass.
+    Converge {
+        /// Newest node.
+        i: usize,
+        /// Tolerance, metres.
+        tolerance: f64,
+        /// Passes at most.
+        max_passes: usize,
     },
 }
 
@@ -90,6 +117,24 @@ pub fn write_factor_log(path: &Path, rows: &[LogRow]) -> Result<()> {
                 )
                 .map_err(io)?,
                 LogRow::Update { i } => writeln!(w, "update,{i},,,,,,,").map_err(io)?,
+                LogRow::Solver(c) => writeln!(
+                    w,
+                    "solver,,,{},{},{},{},{},",
+                    c.relinearize_threshold,
+                    c.weight_threshold,
+                    c.wildfire_threshold,
+                    c.max_iterations,
+                    c.new_factor_weight.name()
+                )
+                .map_err(io)?,
+                LogRow::Init2 { i, x } => {
+                    writeln!(w, "init2,{i},,{},{},,,,", x[0], x[1]).map_err(io)?
+                }
+                LogRow::Converge {
+                    i,
+                    tolerance,
+                    max_passes,
+                } => writeln!(w, "converge,{i},,{tolerance},{max_passes},,,,").map_err(io)?,
             }
         }
         Ok(())
@@ -185,12 +230,48 @@ pub fn read_factor_log(path: &Path) -> Result<Vec<LogRow>> {
             "update" => LogRow::Update {
                 i: parse_index(&rec[1], path, line, "i")?,
             },
+            "solver" => {
+                if !rows.is_empty() {
+                    return Err(Error::parse(
+                        path,
+                        line,
+                        "kind",
+                        "the solver row must be the first row",
+                    ));
+                }
+                let config = SmootherConfig {
+                    relinearize_threshold: parse_f64(&rec[3], path, line, "z0")?,
+                    weight_threshold: parse_f64(&rec[4], path, line, "z1")?,
+                    wildfire_threshold: parse_f64(&rec[5], path, line, "s0")?,
+                    max_iterations: parse_index(&rec[6], path, line, "s1")?,
+                    new_factor_weight: rec[7]
+                        .trim()
+                        .parse()
+                        .map_err(|m: String| Error::parse(path, line, "robust", m))?,
+                };
+                config
+                    .validate()
+                    .map_err(|e| Error::parse(path, line, "row", e.to_string()))?;
+                LogRow::Solver(config)
+            }
+            "init2" => LogRow::Init2 {
+                i: parse_index(&rec[1], path, line, "i")?,
+                x: [
+                    parse_f64(&rec[3], path, line, "z0")?,
+                    parse_f64(&rec[4], path, line, "z1")?,
+                ],
+            },
+            "converge" => LogRow::Converge {
+                i: parse_index(&rec[1], path, line, "i")?,
+                tolerance: parse_f64(&rec[3], path, line, "z0")?,
+                max_passes: parse_index(&rec[4], path, line, "z1")?,
+            },
             other => {
                 return Err(Error::parse(
                     path,
                     line,
                     "kind",
-                    format!("`{other}` is not one of prior2|between2|update"),
+                    format!("`{other}` is not one of prior2|between2|update|solver|init2|converge"),
                 ))
             }
         };
@@ -210,6 +291,11 @@ mod tests {
     #[test]
     fn round_trip_is_bit_exact() {
         let rows = vec![
+            LogRow::Solver(SmootherConfig::default()),
+            LogRow::Init2 {
+                i: 0,
+                x: [1.0 / 7.0, -2.5],
+            },
             LogRow::Between2 {
                 i: 0,
                 j: 1,
@@ -229,6 +315,11 @@ mod tests {
                 sigma: [0.7, 0.7],
                 kernel: Kernel::tukey(4.685),
             },
+            LogRow::Converge {
+                i: 1,
+                tolerance: 1e-6,
+                max_passes: 20,
+            },
         ];
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("log.csv");
@@ -240,6 +331,11 @@ mod tests {
             "{text}"
         );
         assert!(text.contains(",none,\n"), "{text}");
+        assert!(
+            text.contains("\nsolver,,,0.001,0.0001,0.000001,8,least_squares,\n"),
+            "{text}"
+        );
+        assert!(text.contains("\nconverge,1,,0.000001,20,,,,\n"), "{text}");
         assert_eq!(read_factor_log(&p).unwrap(), rows);
     }
 
@@ -255,6 +351,9 @@ mod tests {
             ("loop,0,,,,,,,", "kind"),
             ("update,a,,,,,,,", "i"),
             ("update,1", "row"),
+            ("solver,,,0.001,0.0001,0.000001,8,least_squares,", "kind"),
+            ("converge,1,,0.1,x,,,,", "z1"),
+            ("init2,0,,1,y,,,,", "z1"),
         ] {
             std::fs::write(&p, format!("{head}\nupdate,0,,,,,,,\n{body}\n")).unwrap();
             let e = read_factor_log(&p).unwrap_err().to_string();

@@ -188,7 +188,7 @@ impl MethodRunner {
             micros: Vec::new(),
             update_steps: Vec::new(),
             record_log,
-            log: record_log.then(Vec::new),
+            log: record_log.then(|| vec![LogRow::Solver(config.smoother)]),
             fixes_used: 0,
             fixes_gated: 0,
             yaws_gated: 0,
@@ -325,7 +325,9 @@ impl MethodRunner {
             p[j] = [p[j - 1][0] + d[0], p[j - 1][1] + d[1]];
         }
         self.backend = new_backend(self.method, &self.config)?;
-        self.log = self.record_log.then(Vec::new);
+        self.log = self
+            .record_log
+            .then(|| vec![LogRow::Solver(self.config.smoother)]);
         self.fixes_used = 0;
         let config = self.config;
         let increments: Vec<[f64; 2]> = (1..n).map(|j| self.increment(j, theta)).collect();
@@ -339,6 +341,9 @@ impl MethodRunner {
             Backend::Pdr | Backend::Dw => self.positions = p,
             Backend::Paper(s) => {
                 s.push_first(SVector::<f64, 2>::new(p[0][0], p[0][1]))?;
+                if let Some(log) = &mut self.log {
+                    log.push(LogRow::Init2 { i: 0, x: p[0] });
+                }
                 for j in 1..n {
                     let t = Translation {
                         d: increments[j - 1],
@@ -728,6 +733,13 @@ impl MethodRunner {
         let fixes_rejected = match &mut self.backend {
             Backend::Paper(s) => {
                 s.converge(CONVERGE_TOLERANCE, CONVERGE_MAX_PASSES)?;
+                if let Some(log) = &mut self.log {
+                    log.push(LogRow::Converge {
+                        i: n.saturating_sub(1),
+                        tolerance: CONVERGE_TOLERANCE,
+                        max_passes: CONVERGE_MAX_PASSES,
+                    });
+                }
                 count_rejected(s.unary_factors().map(|(_, f, w)| (f.kernel, w)))
             }
             Backend::Heading(s) => {

@@ -110,16 +110,34 @@ fn insert(s: &mut Point2Smoother, row: &LogRow, line: usize, source: &Path) -> R
             }
             s.push(Translation { d, sigma }).map(|_| ())
         }
-        LogRow::Update { .. } => Ok(()),
+        LogRow::Init2 { i, x } => {
+            if !(s.is_empty() && i == 0) {
+                return Err(bad(format!(
+                    "init2 on node {i}: only the first node of an empty graph takes an initial value"
+                )));
+            }
+            s.push_first(SVector::<f64, 2>::new(x[0], x[1])).map(|_| ())
+        }
+        LogRow::Update { .. } | LogRow::Solver(_) | LogRow::Converge { .. } => Ok(()),
     }
 }
 
-/// Replays `rows` (read from `source`, for error messages).
+/// The solver settings of a replay: `config` when given, else the log's `solver` row, else the
+/// defaults.
+pub fn replay_config(rows: &[LogRow], config: Option<SmootherConfig>) -> SmootherConfig {
+    config.unwrap_or_else(|| match rows.first() {
+        Some(LogRow::Solver(c)) => *c,
+        _ => SmootherConfig::default(),
+    })
+}
+
+/// Replays `rows` (read from `source`, for error messages) with the solver settings of
+/// [`replay_config`]; a `converge` row runs the final convergence pass (timed as an update).
 ///
 /// # Errors
 /// A row that does not fit the chain, or a graph that is not determined at an update.
-pub fn replay(rows: &[LogRow], config: SmootherConfig, source: &Path) -> Result<Replay> {
-    let (s, micros) = replay_into(rows, config, source)?;
+pub fn replay(rows: &[LogRow], config: Option<SmootherConfig>, source: &Path) -> Result<Replay> {
+    let (s, micros) = replay_into(rows, replay_config(rows, config), source)?;
     let stats = TimingStats::from_micros(micros, s.len(), s.factor_count());
     let estimates = s.estimates().iter().map(|v| [v[0], v[1]]).collect();
     Ok(Replay { estimates, stats })
@@ -140,8 +158,16 @@ pub fn replay_into(
     let mut start = Instant::now();
     for (k, row) in rows.iter().enumerate() {
         insert(&mut s, row, k + 2, source)?;
-        if let LogRow::Update { .. } = row {
-            s.update()?;
+        let solved = match *row {
+            LogRow::Update { .. } => s.update().map(|_| true)?,
+            LogRow::Converge {
+                tolerance,
+                max_passes,
+                ..
+            } => s.converge(tolerance, max_passes).map(|_| true)?,
+            _ => false,
+        };
+        if solved {
             micros.push(start.elapsed().as_secs_f64() * 1e6);
             start = Instant::now();
         }
@@ -186,7 +212,7 @@ mod tests {
             },
             LogRow::Update { i: 1 },
         ];
-        let r = replay(&rows, SmootherConfig::default(), Path::new("l.csv")).unwrap();
+        let r = replay(&rows, None, Path::new("l.csv")).unwrap();
         assert!((r.estimates[0][0] - 4.0).abs() < 1e-9);
         assert_eq!(r.stats.n_vars, 2);
         assert_eq!(r.stats.n_factors, 2);
@@ -198,10 +224,64 @@ mod tests {
             d: [0.0, 0.0],
             sigma: [1.0, 1.0],
         });
-        let e = replay(&bad, SmootherConfig::default(), Path::new("l.csv"))
+        let e = replay(&bad, None, Path::new("l.csv"))
             .unwrap_err()
             .to_string();
         assert!(e.contains("l.csv:5") && e.contains("consecutive"), "{e}");
+    }
+
+    #[test]
+    fn solver_row_init2_and_converge_are_replayed() {
+        let logged = SmootherConfig {
+            max_iterations: 3,
+            ..SmootherConfig::default()
+        };
+        let rows = vec![
+            LogRow::Solver(logged),
+            LogRow::Init2 {
+                i: 0,
+                x: [3.0, 4.0],
+            },
+            LogRow::Between2 {
+                i: 0,
+                j: 1,
+                d: [1.0, 0.0],
+                sigma: [1.0, 1.0],
+            },
+            LogRow::Prior2 {
+                i: 1,
+                z: [5.0, 1.0],
+                sigma: [0.1, 0.1],
+                kernel: Kernel::tukey(4.685),
+            },
+            LogRow::Update { i: 1 },
+            LogRow::Converge {
+                i: 1,
+                tolerance: 1e-9,
+                max_passes: 50,
+            },
+        ];
+        assert_eq!(replay_config(&rows, None), logged);
+        let other = SmootherConfig::default();
+        assert_eq!(replay_config(&rows, Some(other)), other);
+        assert_eq!(replay_config(&rows[1..], None), other);
+        let (s, micros) = replay_into(&rows, logged, Path::new("l.csv")).unwrap();
+        // The update and the convergence pass are both timed.
+        assert_eq!(micros.len(), 2);
+        assert_eq!(s.initial_values()[0], SVector::<f64, 2>::new(3.0, 4.0));
+        assert!((s.estimate(0)[0] - 4.0).abs() < 1e-9);
+        let mut late = rows.clone();
+        late.insert(
+            3,
+            LogRow::Init2 {
+                i: 1,
+                x: [0.0, 0.0],
+            },
+        );
+        let e = replay(&late, None, Path::new("l.csv"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("l.csv:5") && e.contains("init2"), "{e}");
     }
 
     #[test]

@@ -67,6 +67,27 @@ pub enum NewFactorWeight {
     LeastSquares,
 }
 
+impl NewFactorWeight {
+    /// The name used in config files and the factor log.
+    pub fn name(self) -> &'static str {
+        match self {
+            NewFactorWeight::AtEstimate => "at_estimate",
+            NewFactorWeight::LeastSquares => "least_squares",
+        }
+    }
+}
+
+impl std::str::FromStr for NewFactorWeight {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        match s {
+            "at_estimate" => Ok(NewFactorWeight::AtEstimate),
+            "least_squares" => Ok(NewFactorWeight::LeastSquares),
+            o => Err(format!("`{o}` is not one of at_estimate|least_squares")),
+        }
+    }
+}
+
 impl Default for SmootherConfig {
     /// Tuned to keep the incremental estimate within a millimetre of the batch optimum on
     /// walks with a fix every few steps, at a few microseconds per step. New robust factors

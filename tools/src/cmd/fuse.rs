@@ -1,7 +1,8 @@
 //! `reloc-pdr fuse`: Replay a factor log through the incremental solver.
 //!
 //! Reads a factor log (`kind,i,j,z0,z1,s0,s1,robust,c`, see docs/FORMATS.md), runs one
-//! incremental update per `update` row, writes `i,x,y` for every variable after the last update
+//! incremental update per `update` row with the solver settings of its `solver` row (or of
+//! `--config`), the final convergence pass at its `converge` row, writes `i,x,y` for every variable after the last update
 //! and prints the timing statistics as JSON on stdout.
 
 use std::path::PathBuf;
@@ -20,7 +21,8 @@ pub struct Args {
     /// Output: the estimate of every variable after the last update (CSV `i,x,y`).
     #[arg(long)]
     pub out: PathBuf,
-    /// Config TOML whose `[fusion.smoother]` section sets the solver thresholds.
+    /// Config TOML whose `[fusion.smoother]` section sets the solver thresholds (instead of the
+    /// log's `solver` row).
     #[arg(long)]
     pub config: Option<PathBuf>,
 }
@@ -45,9 +47,9 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
                 .with_context(|| format!("reading {}", path.display()))?;
             let cfg: FileConfig =
                 toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-            cfg.fusion.smoother
+            Some(cfg.fusion.smoother)
         }
-        None => SmootherConfig::default(),
+        None => None,
     };
     let rows = read_factor_log(&args.factor_log)?;
     let result = replay(&rows, smoother, &args.factor_log)?;
