@@ -67,6 +67,44 @@ pub fn csv_with_header(path: &Path, expected: &[&str]) -> Result<csv::Reader<Fil
     csv_with_header_prefix(path, expected, expected.len()).map(|(r, _)| r)
 }
 
+/// The records of a CSV reader over the file `path`, each with its file line (1-based; the
+/// header is line 1). The csv crate skips blank lines without counting them, so the line is
+/// found from the record's byte offset in the file, past the blank lines before it.
+///
+/// # Errors
+/// [`Error::Io`] when `path` cannot be read again.
+pub fn numbered_records<'a, R: std::io::Read>(
+    rdr: &'a mut csv::Reader<R>,
+    path: &Path,
+) -> Result<impl Iterator<Item = (usize, csv::Result<csv::StringRecord>)> + 'a> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let line_starts: Vec<u64> = std::iter::once(0)
+        .chain(
+            bytes
+                .iter()
+                .enumerate()
+                .filter(|(_, b)| **b == b'\n')
+                .map(|(i, _)| i as u64 + 1),
+        )
+        .collect();
+    Ok(rdr.records().enumerate().map(move |(i, rec)| {
+        let position = match &rec {
+            Ok(r) => r.position(),
+            Err(e) => e.position(),
+        };
+        // The position is where the reader started, before the blank lines it skipped.
+        let line = position.map_or(i + 2, |p| {
+            let start = p.byte() as usize;
+            let first = bytes
+                .get(start..)
+                .and_then(|rest| rest.iter().position(|b| *b != b'\n' && *b != b'\r'))
+                .map_or(start, |k| start + k);
+            line_starts.partition_point(|s| *s <= first as u64)
+        });
+        (line, rec)
+    }))
+}
+
 /// Like [`csv_with_header`] for a layout whose trailing columns are optional: the header must
 /// be the first `n` names of `expected` for some `n >= required`; returns the reader and `n`.
 ///
@@ -251,6 +289,19 @@ mod tests {
         let e = parse_f64("NaN", p, 3, "ax").unwrap_err().to_string();
         assert!(e.contains("f.csv:3") && e.contains("ax"), "{e}");
         assert!(parse_f64("abc", p, 2, "t").is_err());
+    }
+
+    #[test]
+    fn csv_records_keep_file_line_numbers_past_blank_lines() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.csv");
+        std::fs::write(&p, "t,x\n1,2\n\n\n3,4\r\n\r\n5,6\n").unwrap();
+        let mut rdr = csv_with_header(&p, &["t", "x"]).unwrap();
+        let lines: Vec<(usize, String)> = numbered_records(&mut rdr, &p)
+            .unwrap()
+            .map(|(l, r)| (l, r.unwrap()[0].to_string()))
+            .collect();
+        assert_eq!(lines, [(2, "1".into()), (5, "3".into()), (7, "5".into())]);
     }
 
     #[test]

@@ -11,7 +11,8 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::io::{
-    for_each_text_row, open, parse_f64, parse_numeric_row, unit_quaternion_field, write_atomic,
+    for_each_text_row, numbered_records, open, parse_f64, parse_numeric_row, unit_quaternion_field,
+    write_atomic,
 };
 use crate::{Error, Result};
 
@@ -89,8 +90,7 @@ pub fn read_trajectory_csv(path: &Path) -> Result<Vec<Step>> {
         col("step_length")?,
     ];
     let mut steps: Vec<Step> = Vec::new();
-    for (i, rec) in rdr.records().enumerate() {
-        let line = i + 2;
+    for (line, rec) in numbered_records(&mut rdr, path)? {
         let rec = rec.map_err(|e| csv_err(path, e))?;
         if rec.len() != header.len() {
             return Err(Error::parse(
@@ -233,6 +233,19 @@ mod tests {
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.starts_with("t,step,x,y,heading,step_length\n"));
         assert_eq!(read_trajectory_csv(&p).unwrap(), steps());
+    }
+
+    #[test]
+    fn csv_errors_name_the_file_line_past_blank_lines() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("traj.csv");
+        std::fs::write(
+            &p,
+            "t,step,x,y,heading,step_length\n0,0,0,0,0,0.7\n\n\n1,1,abc,0,0,0.7\n",
+        )
+        .unwrap();
+        let e = read_trajectory_csv(&p).unwrap_err().to_string();
+        assert!(e.contains("traj.csv:5") && e.contains("`x`"), "{e}");
     }
 
     #[test]

@@ -72,7 +72,7 @@ fn paper_model_incremental_equals_batch_within_a_millimetre() {
             .into_iter()
             .filter(|r| !matches!(r, LogRow::Converge { .. }))
             .collect();
-        let (mut s, _) = replay_into(&rows, config.smoother, Path::new("<log>")).unwrap();
+        let (mut s, _) = replay_into(&rows, &[], config.smoother, Path::new("<log>")).unwrap();
         let incremental = s.estimates();
         let guess: Vec<SVector<f64, 2>> = dead_reckoning(&stream)
             .iter()

@@ -59,6 +59,11 @@ fn malformed_rows_are_errors_naming_line_and_field() {
         parse_error(&format!("{good}0.5,2,3,0,{LEVEL_X},100\n")),
         (3, "t".into())
     );
+    // Blank lines (which the csv reader skips) still count.
+    assert_eq!(
+        parse_error(&format!("{good}\n\r\n2.0,abc,3,0,{LEVEL_X},100\n")),
+        (5, "x".into())
+    );
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("obs.csv");
     std::fs::write(&p, "t,x,y,qw,qx,qy,qz,inliers\n").unwrap();

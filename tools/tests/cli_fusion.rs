@@ -115,7 +115,7 @@ fn fuse_rejects_a_bad_log_naming_the_line() {
     let log = dir.path().join("bad.csv");
     std::fs::write(
         &log,
-        "kind,i,j,z0,z1,s0,s1,robust,c\nprior2,0,,0,0,1,1,none,\nbetween2,0,1,abc,0,1,1,none,\n",
+        "kind,i,j,z0,z1,s0,s1,robust,c\nprior2,0,,0,0,1,1,none,\n\nbetween2,0,1,abc,0,1,1,none,\n",
     )
     .unwrap();
     let out = dir.path().join("est.csv");
@@ -128,7 +128,27 @@ fn fuse_rejects_a_bad_log_naming_the_line() {
         .unwrap();
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("bad.csv:3") && err.contains("z0"), "{err}");
+    assert!(err.contains("bad.csv:4") && err.contains("z0"), "{err}");
+    assert!(!out.exists());
+    // A row the solver refuses, after blank lines: the error names its file line.
+    std::fs::write(
+        &log,
+        "kind,i,j,z0,z1,s0,s1,robust,c\nprior2,0,,0,0,1,1,none,\n\n\nbetween2,0,2,1,0,1,1,none,\n",
+    )
+    .unwrap();
+    let o = bin()
+        .args(["fuse", "--factor-log"])
+        .arg(&log)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("bad.csv:5") && err.contains("consecutive"),
+        "{err}"
+    );
     assert!(!out.exists());
 }
 

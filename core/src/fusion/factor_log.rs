@@ -26,7 +26,7 @@ use std::path::Path;
 
 use super::robust::{Kernel, KernelKind};
 use super::smoother::SmootherConfig;
-use crate::io::{csv_with_header, parse_f64, write_atomic};
+use crate::io::{csv_with_header, numbered_records, parse_f64, write_atomic};
 use crate::{Error, Result};
 
 /// Header of the factor log.
@@ -160,16 +160,25 @@ fn parse_sigma(text: &str, path: &Path, line: usize, field: &str) -> Result<f64>
     Ok(v)
 }
 
+/// A factor log read from a file: its rows and the file line of each.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FactorLogFile {
+    /// The rows, in order.
+    pub rows: Vec<LogRow>,
+    /// The file line (1-based) of each row.
+    pub lines: Vec<usize>,
+}
+
 /// Reads a factor log.
 ///
 /// # Errors
 /// [`Error::Parse`] naming line and field for a malformed row; [`Error::Invalid`] for a log
 /// without rows.
-pub fn read_factor_log(path: &Path) -> Result<Vec<LogRow>> {
+pub fn read_factor_log(path: &Path) -> Result<FactorLogFile> {
     let mut rdr = csv_with_header(path, &FACTOR_LOG_HEADER)?;
     let mut rows = Vec::new();
-    for (n, rec) in rdr.records().enumerate() {
-        let line = n + 2;
+    let mut lines = Vec::new();
+    for (line, rec) in numbered_records(&mut rdr, path)? {
         let rec = rec.map_err(|e| Error::parse(path, line, "row", e.to_string()))?;
         if rec.len() != FACTOR_LOG_HEADER.len() {
             return Err(Error::parse(
@@ -276,11 +285,12 @@ pub fn read_factor_log(path: &Path) -> Result<Vec<LogRow>> {
             }
         };
         rows.push(row);
+        lines.push(line);
     }
     if rows.is_empty() {
         return Err(Error::invalid(path, "no factor rows"));
     }
-    Ok(rows)
+    Ok(FactorLogFile { rows, lines })
 }
 
 #[cfg(test)]
@@ -336,7 +346,7 @@ mod tests {
             "{text}"
         );
         assert!(text.contains("\nconverge,1,,0.000001,20,,,,\n"), "{text}");
-        assert_eq!(read_factor_log(&p).unwrap(), rows);
+        assert_eq!(read_factor_log(&p).unwrap().rows, rows);
     }
 
     #[test]
@@ -358,6 +368,10 @@ mod tests {
             std::fs::write(&p, format!("{head}\nupdate,0,,,,,,,\n{body}\n")).unwrap();
             let e = read_factor_log(&p).unwrap_err().to_string();
             assert!(e.contains(":3:") && e.contains(field), "{body}: {e}");
+            // Blank lines before the row still count.
+            std::fs::write(&p, format!("{head}\nupdate,0,,,,,,,\n\n\n{body}\n")).unwrap();
+            let e = read_factor_log(&p).unwrap_err().to_string();
+            assert!(e.contains(":5:") && e.contains(field), "{body}: {e}");
         }
     }
 }

@@ -22,7 +22,7 @@ use std::path::Path;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-use crate::io::csv_with_header_prefix;
+use crate::io::{csv_with_header_prefix, numbered_records};
 use crate::{Error, Result};
 
 /// Header of the observations CSV.
@@ -105,8 +105,7 @@ pub fn read_observations(path: &Path) -> Result<Observations> {
     let mut fixes = Vec::new();
     let mut dropped = Vec::new();
     let mut last_t = f64::NEG_INFINITY;
-    for (i, rec) in rdr.records().enumerate() {
-        let line = i + 2;
+    for (line, rec) in numbered_records(&mut rdr, path)? {
         let rec = rec.map_err(|e| Error::parse(path, line, "row", e.to_string()))?;
         if rec.len() != columns {
             return Err(Error::parse(

@@ -131,13 +131,20 @@ pub fn replay_config(rows: &[LogRow], config: Option<SmootherConfig>) -> Smoothe
     })
 }
 
-/// Replays `rows` (read from `source`, for error messages) with the solver settings of
-/// [`replay_config`]; a `converge` row runs the final convergence pass (timed as an update).
+/// Replays `rows` with the solver settings of [`replay_config`]; a `converge` row runs the final
+/// convergence pass (timed as an update). Errors name `source` and the row's line in `lines`
+/// (the file line of each row, as [`super::factor_log::read_factor_log`] gives them; rows past
+/// its end are numbered from line 2 on, as in a log without blank lines).
 ///
 /// # Errors
 /// A row that does not fit the chain, or a graph that is not determined at an update.
-pub fn replay(rows: &[LogRow], config: Option<SmootherConfig>, source: &Path) -> Result<Replay> {
-    let (s, micros) = replay_into(rows, replay_config(rows, config), source)?;
+pub fn replay(
+    rows: &[LogRow],
+    lines: &[usize],
+    config: Option<SmootherConfig>,
+    source: &Path,
+) -> Result<Replay> {
+    let (s, micros) = replay_into(rows, lines, replay_config(rows, config), source)?;
     let stats = TimingStats::from_micros(micros, s.len(), s.factor_count());
     let estimates = s.estimates().iter().map(|v| [v[0], v[1]]).collect();
     Ok(Replay { estimates, stats })
@@ -150,6 +157,7 @@ pub fn replay(rows: &[LogRow], config: Option<SmootherConfig>, source: &Path) ->
 /// As [`replay`].
 pub fn replay_into(
     rows: &[LogRow],
+    lines: &[usize],
     config: SmootherConfig,
     source: &Path,
 ) -> Result<(Point2Smoother, Vec<f64>)> {
@@ -157,7 +165,8 @@ pub fn replay_into(
     let mut micros = Vec::new();
     let mut start = Instant::now();
     for (k, row) in rows.iter().enumerate() {
-        insert(&mut s, row, k + 2, source)?;
+        let line = lines.get(k).copied().unwrap_or(k + 2);
+        insert(&mut s, row, line, source)?;
         let solved = match *row {
             LogRow::Update { .. } => s.update().map(|_| true)?,
             LogRow::Converge {
@@ -212,7 +221,7 @@ mod tests {
             },
             LogRow::Update { i: 1 },
         ];
-        let r = replay(&rows, None, Path::new("l.csv")).unwrap();
+        let r = replay(&rows, &[], None, Path::new("l.csv")).unwrap();
         assert!((r.estimates[0][0] - 4.0).abs() < 1e-9);
         assert_eq!(r.stats.n_vars, 2);
         assert_eq!(r.stats.n_factors, 2);
@@ -224,7 +233,7 @@ mod tests {
             d: [0.0, 0.0],
             sigma: [1.0, 1.0],
         });
-        let e = replay(&bad, None, Path::new("l.csv"))
+        let e = replay(&bad, &[], None, Path::new("l.csv"))
             .unwrap_err()
             .to_string();
         assert!(e.contains("l.csv:5") && e.contains("consecutive"), "{e}");
@@ -265,7 +274,7 @@ mod tests {
         let other = SmootherConfig::default();
         assert_eq!(replay_config(&rows, Some(other)), other);
         assert_eq!(replay_config(&rows[1..], None), other);
-        let (s, micros) = replay_into(&rows, logged, Path::new("l.csv")).unwrap();
+        let (s, micros) = replay_into(&rows, &[], logged, Path::new("l.csv")).unwrap();
         // The update and the convergence pass are both timed.
         assert_eq!(micros.len(), 2);
         assert_eq!(s.initial_values()[0], SVector::<f64, 2>::new(3.0, 4.0));
@@ -278,7 +287,7 @@ mod tests {
                 x: [0.0, 0.0],
             },
         );
-        let e = replay(&late, None, Path::new("l.csv"))
+        let e = replay(&late, &[], None, Path::new("l.csv"))
             .unwrap_err()
             .to_string();
         assert!(e.contains("l.csv:5") && e.contains("init2"), "{e}");

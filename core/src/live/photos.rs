@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::io::{csv_with_header, parse_f64};
+use crate::io::{csv_with_header, numbered_records, parse_f64};
 use crate::{Error, Result};
 
 /// Header of `images.csv`.
@@ -79,8 +79,7 @@ impl PhotoStream {
         let base = path.parent().unwrap_or(Path::new("."));
         let mut rdr = csv_with_header(path, &IMAGES_HEADER)?;
         let mut photos = Vec::new();
-        for (i, rec) in rdr.records().enumerate() {
-            let line = i + 2;
+        for (line, rec) in numbered_records(&mut rdr, path)? {
             let rec = rec.map_err(|e| Error::parse(path, line, "row", e.to_string()))?;
             if rec.len() != IMAGES_HEADER.len() {
                 return Err(Error::parse(

@@ -6,7 +6,7 @@ use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 
 use super::camera::{read_queries_with_intrinsics, QueryCamera};
-use crate::io::{csv_with_header, parse_f64};
+use crate::io::{csv_with_header, numbered_records, parse_f64};
 use crate::{Error, Result};
 
 /// One query photo.
@@ -69,8 +69,7 @@ pub fn read_query_list(source: &Path, root: Option<&Path>) -> Result<Vec<QuerySp
     let out = if csv {
         let mut rdr = csv_with_header(source, &["t", "file"])?;
         let mut out = Vec::new();
-        for (i, rec) in rdr.records().enumerate() {
-            let line = i + 2;
+        for (line, rec) in numbered_records(&mut rdr, source)? {
             let rec = rec.map_err(|e| Error::parse(source, line, "row", e.to_string()))?;
             if rec.len() != 2 {
                 return Err(Error::parse(

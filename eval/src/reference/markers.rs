@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use reloc_pdr_core::io::{open, parse_f64};
+use reloc_pdr_core::io::{numbered_records, open, parse_f64};
 
 use super::{RefPoint, Reference, ReferenceFormat};
 use crate::error::{EvalError, Result};
@@ -31,8 +31,7 @@ pub fn read_marker_csv(path: &Path) -> Result<Reference> {
     let iy = col("y").ok_or_else(|| missing("y"))?;
     let iid = col("id");
     let mut points: Vec<RefPoint> = Vec::new();
-    for (i, rec) in rdr.records().enumerate() {
-        let line = i + 2;
+    for (line, rec) in numbered_records(&mut rdr, path)? {
         let rec = rec.map_err(|e| EvalError::parse(path, line, "row", e.to_string()))?;
         if rec.len() != header.len() {
             return Err(EvalError::parse(
@@ -94,6 +93,9 @@ mod tests {
         std::fs::write(&p, "t,x,y\n0,0,0\n1,2\n").unwrap();
         let e = read_marker_csv(&p).unwrap_err().to_string();
         assert!(e.contains("m.csv:3") && e.contains("2 fields"), "{e}");
+        std::fs::write(&p, "t,x,y\n0,0,0\n\n\n1,abc,0\n").unwrap();
+        let e = read_marker_csv(&p).unwrap_err().to_string();
+        assert!(e.contains("m.csv:5") && e.contains("`x`"), "{e}");
         std::fs::write(&p, "t,x\n0,0\n").unwrap();
         let e = read_marker_csv(&p).unwrap_err().to_string();
         assert!(e.contains("m.csv:1") && e.contains("`y`"), "{e}");

@@ -51,8 +51,8 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         }
         None => None,
     };
-    let rows = read_factor_log(&args.factor_log)?;
-    let result = replay(&rows, smoother, &args.factor_log)?;
+    let log = read_factor_log(&args.factor_log)?;
+    let result = replay(&log.rows, &log.lines, smoother, &args.factor_log)?;
     write_estimates(&args.out, &result.estimates)?;
     println!("{}", serde_json::to_string_pretty(&result.stats)?);
     Ok(())
