@@ -17,6 +17,7 @@ pub mod pdr;
 pub mod relocalization;
 pub mod retrieval;
 pub mod shared_data;
+pub mod stats;
 pub mod trajectory;
 
 pub use error::{Error, Result};

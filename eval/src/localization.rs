@@ -18,6 +18,7 @@ use serde::Serialize;
 
 use reloc_pdr_core::geometry::{umeyama, Similarity};
 use reloc_pdr_core::relocalization::{read_clock_offset, read_query_list, LocalizedImage};
+use reloc_pdr_core::stats::median;
 use reloc_pdr_core::trajectory::{read_tum, TumPose};
 
 use crate::error::{EvalError, Result};
@@ -56,19 +57,6 @@ pub struct RecallReport {
     pub median_rotation_deg: f64,
     /// Per localized query.
     pub errors: Vec<PoseError>,
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 /// Camera centre and world-from-camera rotation of a `cam_from_world` pose, moved by `align`.

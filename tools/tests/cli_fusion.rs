@@ -21,6 +21,17 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_reloc-pdr"))
 }
 
+/// `reloc-pdr fuse --factor-log LOG --out OUT`.
+fn fuse(log: &Path, out: &Path) -> std::process::Output {
+    bin()
+        .args(["fuse", "--factor-log"])
+        .arg(log)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
 fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
@@ -76,13 +87,7 @@ fn fuse_replays_a_log_and_prints_timing_json() {
     let dir = tempfile::tempdir().unwrap();
     let (log, engine) = synthetic_log(dir.path(), 900, 0.3, &FusionConfig::default());
     let out = dir.path().join("est.csv");
-    let o = bin()
-        .args(["fuse", "--factor-log"])
-        .arg(&log)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = fuse(&log, &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stats: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     for key in [
@@ -113,43 +118,25 @@ fn fuse_replays_a_log_and_prints_timing_json() {
 fn fuse_rejects_a_bad_log_naming_the_line() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("bad.csv");
-    std::fs::write(
-        &log,
-        "kind,i,j,z0,z1,s0,s1,robust,c\nprior2,0,,0,0,1,1,none,\n\nbetween2,0,1,abc,0,1,1,none,\n",
-    )
-    .unwrap();
     let out = dir.path().join("est.csv");
-    let o = bin()
-        .args(["fuse", "--factor-log"])
-        .arg(&log)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("bad.csv:4") && err.contains("z0"), "{err}");
-    assert!(!out.exists());
-    // A row the solver refuses, after blank lines: the error names its file line.
-    std::fs::write(
-        &log,
-        "kind,i,j,z0,z1,s0,s1,robust,c\nprior2,0,,0,0,1,1,none,\n\n\nbetween2,0,2,1,0,1,1,none,\n",
-    )
-    .unwrap();
-    let o = bin()
-        .args(["fuse", "--factor-log"])
-        .arg(&log)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        err.contains("bad.csv:5") && err.contains("consecutive"),
-        "{err}"
-    );
-    assert!(!out.exists());
+    let head = "kind,i,j,z0,z1,s0,s1,robust,c\nprior2,0,,0,0,1,1,none,\n";
+    // A row that does not parse, and one the solver refuses, each after blank lines: the
+    // error names its file line.
+    for (body, at, what) in [
+        ("\nbetween2,0,1,abc,0,1,1,none,\n", "bad.csv:4", "z0"),
+        (
+            "\n\nbetween2,0,2,1,0,1,1,none,\n",
+            "bad.csv:5",
+            "consecutive",
+        ),
+    ] {
+        std::fs::write(&log, format!("{head}{body}")).unwrap();
+        let o = fuse(&log, &out);
+        assert_eq!(o.status.code(), Some(1));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(at) && err.contains(what), "{err}");
+        assert!(!out.exists());
+    }
 }
 
 fn gtsam_python() -> Option<PathBuf> {
@@ -190,13 +177,7 @@ fn gtsam_isam2_agrees_within_a_millimetre() {
         let (log, _) = synthetic_log(dir.path(), steps, outliers, &config);
         let ours = dir.path().join("ours.csv");
         let theirs = dir.path().join("gtsam.csv");
-        let o = bin()
-            .args(["fuse", "--factor-log"])
-            .arg(&log)
-            .arg("--out")
-            .arg(&ours)
-            .output()
-            .unwrap();
+        let o = fuse(&log, &ours);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let ours_stats: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         let g = Command::new(&python)

@@ -204,9 +204,9 @@ mod tests {
     use super::*;
     use crate::fusion::robust::Kernel;
 
-    #[test]
-    fn replay_solves_and_rejects_non_chain_rows() {
-        let rows = vec![
+    /// Two nodes 1 m apart and a prior on the second at (5, 1).
+    fn two_nodes(kernel: Kernel) -> [LogRow; 2] {
+        [
             LogRow::Between2 {
                 i: 0,
                 j: 1,
@@ -217,10 +217,15 @@ mod tests {
                 i: 1,
                 z: [5.0, 1.0],
                 sigma: [0.1, 0.1],
-                kernel: Kernel::NONE,
+                kernel,
             },
-            LogRow::Update { i: 1 },
-        ];
+        ]
+    }
+
+    #[test]
+    fn replay_solves_and_rejects_non_chain_rows() {
+        let mut rows = two_nodes(Kernel::NONE).to_vec();
+        rows.push(LogRow::Update { i: 1 });
         let r = replay(&rows, &[], None, Path::new("l.csv")).unwrap();
         assert!((r.estimates[0][0] - 4.0).abs() < 1e-9);
         assert_eq!(r.stats.n_vars, 2);
@@ -245,31 +250,22 @@ mod tests {
             max_iterations: 3,
             ..SmootherConfig::default()
         };
-        let rows = vec![
+        let mut rows = vec![
             LogRow::Solver(logged),
             LogRow::Init2 {
                 i: 0,
                 x: [3.0, 4.0],
             },
-            LogRow::Between2 {
-                i: 0,
-                j: 1,
-                d: [1.0, 0.0],
-                sigma: [1.0, 1.0],
-            },
-            LogRow::Prior2 {
-                i: 1,
-                z: [5.0, 1.0],
-                sigma: [0.1, 0.1],
-                kernel: Kernel::tukey(4.685),
-            },
+        ];
+        rows.extend(two_nodes(Kernel::tukey(4.685)));
+        rows.extend([
             LogRow::Update { i: 1 },
             LogRow::Converge {
                 i: 1,
                 tolerance: 1e-9,
                 max_passes: 50,
             },
-        ];
+        ]);
         assert_eq!(replay_config(&rows, None), logged);
         let other = SmootherConfig::default();
         assert_eq!(replay_config(&rows, Some(other)), other);

@@ -11,6 +11,7 @@
 //! so the calibrated PDR reproduces the walked distance exactly. The residual reported is the
 //! RMS over segments of `K·Σ_{k∈j} r_k − D_j` (metres): how well one K explains each segment.
 
+use crate::stats::median;
 use crate::trajectory::Step;
 use crate::{Error, Result};
 
@@ -289,18 +290,9 @@ pub fn calibrate_k_local(steps: &[Step], k_used: f64, markers: &[[f64; 3]]) -> R
             pairs.len()
         )));
     }
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        let n = v.len();
-        if n % 2 == 1 {
-            v[n / 2]
-        } else {
-            0.5 * (v[n / 2 - 1] + v[n / 2])
-        }
-    };
     let scales: Vec<f64> = pairs.iter().map(|(m, p)| m / p).collect();
-    let mid = median(scales.clone());
-    let spread = 1.4826 * median(scales.iter().map(|s| (s - mid).abs()).collect());
+    let mid = median(&mut scales.clone());
+    let spread = 1.4826 * median(&mut scales.iter().map(|s| (s - mid).abs()).collect::<Vec<_>>());
     let limit = (LOCAL_TRIM_SPREADS * spread).max(LOCAL_TRIM_FLOOR * mid);
     let (mut sum_m, mut sum_p, mut inliers) = (0.0, 0.0, 0);
     for ((m, p), s) in pairs.iter().zip(&scales) {

@@ -21,6 +21,7 @@ use nalgebra::{Isometry3, Matrix3, Rotation3, Unit, Vector3};
 use serde::{Deserialize, Serialize};
 
 use reloc_pdr_core::geometry::{umeyama, Similarity, SimilarityJson};
+use reloc_pdr_core::stats::median;
 use reloc_pdr_core::{Error, Result};
 
 use super::reference::ReferenceTag;
@@ -52,18 +53,6 @@ pub struct ScaleEstimate {
     pub relative_spread: f64,
     /// Per tag.
     pub tags: Vec<TagScale>,
-}
-
-fn median(values: &mut [f64]) -> f64 {
-    values.sort_by(f64::total_cmp);
-    let n = values.len();
-    if n == 0 {
-        f64::NAN
-    } else if n % 2 == 1 {
-        values[n / 2]
-    } else {
-        0.5 * (values[n / 2 - 1] + values[n / 2])
-    }
 }
 
 /// Huber M-estimate of location, started at the median; also returns `1.4826 MAD`.
