@@ -77,29 +77,33 @@ pub fn numbered_records<'a, R: std::io::Read>(
     rdr: &'a mut csv::Reader<R>,
     path: &Path,
 ) -> Result<impl Iterator<Item = (usize, csv::Result<csv::StringRecord>)> + 'a> {
+    // Where each line starts and where its text ends (before `\r\n`): a blank line ends
+    // where it starts. The csv reader skips blank lines.
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let line_starts: Vec<u64> = std::iter::once(0)
-        .chain(
-            bytes
-                .iter()
-                .enumerate()
-                .filter(|(_, b)| **b == b'\n')
-                .map(|(i, _)| i as u64 + 1),
-        )
-        .collect();
+    let mut lines: Vec<(u64, u64)> = Vec::new();
+    let mut start = 0;
+    for text in bytes.split_inclusive(|b| *b == b'\n') {
+        let content = text.iter().rposition(|b| *b != b'\n' && *b != b'\r');
+        lines.push((start, start + content.map_or(0, |k| k as u64 + 1)));
+        start += text.len() as u64;
+    }
+    drop(bytes);
     Ok(rdr.records().enumerate().map(move |(i, rec)| {
         let position = match &rec {
             Ok(r) => r.position(),
             Err(e) => e.position(),
         };
-        // The position is where the reader started, before the blank lines it skipped.
+        // The position is where the reader started: possibly at the end of the previous line
+        // or before the blank lines it skipped. The record is on the first line from there
+        // that is not blank and has text after that position.
         let line = position.map_or(i + 2, |p| {
-            let start = p.byte() as usize;
-            let first = bytes
-                .get(start..)
-                .and_then(|rest| rest.iter().position(|b| *b != b'\n' && *b != b'\r'))
-                .map_or(start, |k| start + k);
-            line_starts.partition_point(|s| *s <= first as u64)
+            let at = p.byte();
+            let from = lines.partition_point(|(s, _)| *s <= at).max(1) - 1;
+            from + 1
+                + lines[from..]
+                    .iter()
+                    .take_while(|(start, end)| end == start || *end <= at)
+                    .count()
         });
         (line, rec)
     }))
