@@ -13,8 +13,8 @@ use rand_chacha::ChaCha8Rng;
 use reloc_pdr_core::features::lighterglue::{self, LighterGluePool};
 use reloc_pdr_core::features::{FeatureKind, Features, Keypoint};
 use reloc_pdr_core::relocalization::{
-    AliasingCheck, DbImage, FeatureModelId, LocalizationMap, PositionPrior, QueryCamera,
-    RelocConfig, Relocalizer,
+    AliasingCheck, DbImage, FeatureModelId, GlobalSource, LocalizationMap, PositionPrior,
+    QueryCamera, RelocConfig, Relocalizer,
 };
 use reloc_pdr_core::retrieval::{train_vocabulary, vlad, GlobalIndex, KMeansConfig};
 
@@ -204,7 +204,7 @@ fn build_map(s: &Scene, rng: &mut ChaCha8Rng) -> LocalizationMap {
         feature_kind: FeatureKind::XFeat,
         images,
         points: s.points.clone(),
-        vocabulary,
+        global_source: GlobalSource::Vlad(vocabulary),
         global,
         covisibility,
         max_keypoints: None,

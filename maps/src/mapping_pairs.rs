@@ -1,8 +1,10 @@
 //! Retrieval pairs for mapping (paper section IV-A: "the top 50 image matching pairs for each
-//! database image, inputted into the COLMAP pipeline"): local features on every image of a
-//! folder, a VLAD vocabulary of those images' own descriptors and one VLAD vector per image
-//! ([`crate::build::global::VladBackend`]), then for every image its `top` most similar others
-//! by cosine similarity ([`reloc_pdr_core::retrieval::GlobalIndex::all_top_k`]).
+//! database image, inputted into the COLMAP pipeline"): one global descriptor per image of a
+//! folder (VLAD over a vocabulary of those images' own local descriptors,
+//! [`crate::build::global::VladBackend`], or a NetVLAD-style model,
+//! [`crate::build::global::NetVladBackend`], which needs no local features), then for every
+//! image its `top` most similar others by cosine similarity
+//! ([`reloc_pdr_core::retrieval::GlobalIndex::all_top_k`]).
 //!
 //! The output is hloc's pairs format (`name0 name1` per line, names relative to the folder, as
 //! COLMAP names images), each unordered pair once; `scripts/colmap_sfm.sh --pairs` matches only
@@ -89,18 +91,18 @@ pub fn select_retrieval_pairs(index: &GlobalIndex, top: usize) -> Vec<(usize, us
     pairs.into_iter().collect()
 }
 
-/// Retrieval pairs of the images `names` (relative to `dir`): features with `features`,
-/// global descriptors with `global`, then [`select_retrieval_pairs`]. Returns the pairs as
-/// indices into `names`.
+/// Retrieval pairs of the images `names` (relative to `dir`): local features with `features`
+/// when `global` uses them (VLAD; a network needs none), global descriptors with `global`,
+/// then [`select_retrieval_pairs`]. Returns the pairs as indices into `names`.
 ///
 /// # Errors
 /// `top == 0`, fewer than two images, an unreadable image (named), a failing network, too few
-/// local descriptors for the vocabulary.
+/// local descriptors for the vocabulary, no `features` for a backend that needs them.
 pub fn retrieval_pairs(
     dir: &Path,
     names: &[String],
     top: usize,
-    features: &dyn FeatureBackend,
+    features: Option<&dyn FeatureBackend>,
     global: &dyn GlobalBackend,
     progress: &(dyn Fn(ProgressEvent) + Sync),
 ) -> Result<Vec<(usize, usize)>> {
@@ -114,26 +116,33 @@ pub fn retrieval_pairs(
             names.len()
         )));
     }
-    progress(ProgressEvent::Start(Stage::Extract, names.len()));
-    let feats: Vec<ImageFeatures> = names
-        .par_iter()
-        .map(|n| {
-            let f = features.extract(&dir.join(n))?;
-            progress(ProgressEvent::Advance(Stage::Extract));
-            Ok(f)
-        })
-        .collect::<Result<_>>()?;
-    progress(ProgressEvent::Finish(Stage::Extract));
+    let feats: Vec<ImageFeatures> = if global.uses_local_features() {
+        let features = features.ok_or_else(|| {
+            Error::Config("pairs: the global descriptor needs local features".into())
+        })?;
+        progress(ProgressEvent::Start(Stage::Extract, names.len()));
+        let feats = names
+            .par_iter()
+            .map(|n| {
+                let f = features.extract(&dir.join(n))?;
+                progress(ProgressEvent::Advance(Stage::Extract));
+                Ok(f)
+            })
+            .collect::<Result<_>>()?;
+        progress(ProgressEvent::Finish(Stage::Extract));
+        feats
+    } else {
+        vec![ImageFeatures::default(); names.len()]
+    };
 
-    progress(ProgressEvent::Start(Stage::Global, 1));
+    progress(ProgressEvent::Start(Stage::Global, names.len()));
     let images: Vec<(u32, PathBuf, &ImageFeatures)> = names
         .iter()
         .zip(&feats)
         .enumerate()
         .map(|(i, (n, f))| (i as u32, dir.join(n), f))
         .collect();
-    let out = global.describe(&images)?;
-    progress(ProgressEvent::Advance(Stage::Global));
+    let out = global.describe(&images, &|| progress(ProgressEvent::Advance(Stage::Global)))?;
     progress(ProgressEvent::Finish(Stage::Global));
     let vectors: Vec<Vec<f32>> = out.descriptors.into_iter().map(|(_, v)| v).collect();
     let dim = vectors.first().map_or(0, Vec::len);

@@ -361,3 +361,26 @@ fn tiny_scenario_map_is_metric_and_shards_equal_one_shot() {
     );
     assert_eq!(m.meta().world_from_colmap, map.meta().world_from_colmap);
 }
+
+#[test]
+fn global_descriptor_options_are_checked() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (model, images) = fixture(dir.path(), &["a.png", "b.png", "c.png"]);
+    let Some(xfeat) = xfeat() else { return };
+    let grey = xfeat.to_str().expect("utf8");
+    for (extra, needle) in [
+        (vec!["--global", "netvlad"], "needs --global-model"),
+        (
+            vec!["--global", "vlad", "--global-model", grey],
+            "only used with --global netvlad",
+        ),
+        // A grey-input model is not a NetVLAD-style model.
+        (
+            vec!["--global", "netvlad", "--global-model", grey],
+            "[1, 3, H, W]",
+        ),
+        (vec!["--global", "bow"], "unknown global descriptor"),
+    ] {
+        expect_failure(dir.path(), &extra, &model, &images, needle);
+    }
+}

@@ -1,8 +1,11 @@
 //! `reloc-pdr pairs` from the command line, on six synthetic 160x120 images (overlapping crops
 //! of one blocky texture): the output parses as `name0 name1` lines naming the folder's images,
 //! each unordered pair once, and every image has at least min(K, n - 1) partners; and bad input
-//! (empty folder, K = 0, an unreadable image, --model) is a clear error with no output file.
-//! They load the shared XFeat model (skipped with a message when `RELOC_PDR_SHARED` is unset).
+//! (empty folder, K = 0, an unreadable image, a missing or grey-input --model) is a clear error
+//! with no output file. They load the shared XFeat model (skipped with a message when
+//! `RELOC_PDR_SHARED` is unset). With `--model` (the tiny NetVLAD-interface model of
+//! `core/tests/data/tiny_netvlad.py`, whose descriptor follows the mean colour), images pair
+//! with those of their own colour.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -13,6 +16,10 @@ use reloc_pdr_core::shared_data::shared_path;
 #[path = "support/run_cli.rs"]
 mod run_cli;
 use run_cli::reloc;
+
+#[path = "../../core/tests/support/tiny_netvlad.rs"]
+mod tiny_netvlad;
+use tiny_netvlad::build_tiny_netvlad;
 
 fn xfeat() -> Option<PathBuf> {
     let Some(p) = shared_path("models/xfeat.onnx") else {
@@ -114,11 +121,13 @@ fn bad_input_is_a_clear_error_without_output() {
     let broken = dir.path().join("broken");
     scene(&broken);
     std::fs::write(broken.join("img_3.png"), b"not a png").expect("write");
-    let cases: [(&Path, &str, &[&str], &str); 4] = [
+    let grey_model = xfeat.to_str().expect("utf8");
+    let cases: [(&Path, &str, &[&str], &str); 5] = [
         (&empty, "5", &[], "no images"),
         (&broken, "0", &[], "--top must be at least 1"),
         (&broken, "5", &[], "img_3.png"),
-        (&broken, "5", &["--model", "netvlad.onnx"], "NetVLAD"),
+        (&broken, "5", &["--model", "netvlad.onnx"], "netvlad.onnx"),
+        (&broken, "5", &["--model", grey_model], "[1, 3, H, W]"),
     ];
     for (images, top, extra, want) in cases {
         let o = run_pairs(images, &out, top, &xfeat, extra);
@@ -127,4 +136,59 @@ fn bad_input_is_a_clear_error_without_output() {
         assert!(err.contains(want), "want `{want}` in: {err}");
         assert!(!out.exists(), "{want}: output written");
     }
+}
+
+#[test]
+fn a_netvlad_model_pairs_images_of_one_colour() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let Some(model) = build_tiny_netvlad(dir.path(), 8, None) else {
+        return;
+    };
+    let images = dir.path().join("images");
+    std::fs::create_dir_all(&images).expect("mkdir");
+    // Three reddish and three bluish photos, interleaved in name order.
+    for (i, rgb) in [
+        [200u8, 20, 20],
+        [20, 30, 200],
+        [180, 40, 30],
+        [30, 20, 170],
+        [220, 10, 40],
+        [10, 50, 190],
+    ]
+    .iter()
+    .enumerate()
+    {
+        image::RgbImage::from_pixel(80, 60, image::Rgb(*rgb))
+            .save(images.join(format!("p{i}.png")))
+            .expect("save");
+    }
+    let out = dir.path().join("pairs.txt");
+    let o = reloc(&[
+        "pairs",
+        "--images",
+        images.to_str().expect("utf8"),
+        "--top",
+        "2",
+        "--out",
+        out.to_str().expect("utf8"),
+        "--model",
+        model.to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&out).expect("pairs file");
+    let mut pairs: Vec<(usize, usize)> = text
+        .lines()
+        .map(|l| {
+            let idx = |n: &str| -> usize { n[1..2].parse().expect("index") };
+            let f: Vec<&str> = l.split(' ').collect();
+            (idx(f[0]), idx(f[1]))
+        })
+        .collect();
+    pairs.sort_unstable();
+    // Each colour group's three images pair among themselves, and only there.
+    assert_eq!(
+        pairs,
+        vec![(0, 2), (0, 4), (1, 3), (1, 5), (2, 4), (3, 5)],
+        "{text}"
+    );
 }

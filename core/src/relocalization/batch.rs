@@ -1,4 +1,4 @@
-//! Many queries: worker threads (one [`Extractor`] each, as `Extractor` needs `&mut`) over
+//! Many queries: worker threads (one [`QueryNets`] each, as the networks need `&mut`) over
 //! a list of photos, and the per-query CSV log.
 
 use std::io::Write;
@@ -9,9 +9,10 @@ use std::sync::Mutex;
 use super::camera::QueryCamera;
 use super::prior::PositionPrior;
 use super::queries::QuerySpec;
-use super::relocalizer::{QueryOutcome, Relocalizer};
-use crate::features::{Extractor, ExtractorConfig, GrayImage};
+use super::relocalizer::{QueryNets, QueryOutcome, Relocalizer};
+use crate::features::ExtractorConfig;
 use crate::io::write_atomic;
+use crate::retrieval::GlobalNetConfig;
 use crate::{Error, Result};
 
 /// One query of a batch: the photo, its camera, an optional prior.
@@ -25,15 +26,17 @@ pub struct BatchQuery {
     pub prior: Option<PositionPrior>,
 }
 
-/// Localizes every query with `threads` workers; `progress` is called after each query. The
-/// outcomes are in input order. A photo that cannot be read is an error naming it.
+/// Localizes every query with `threads` workers, each with an extractor of `extractor` and,
+/// for a map described by a network, that network (`global`); `progress` is called after each
+/// query. The outcomes are in input order. A photo that cannot be read is an error naming it.
 ///
 /// # Errors
-/// The first failing query (unreadable image, model failure), or an extractor that cannot
-/// be opened or runs another model than the map's.
+/// The first failing query (unreadable image, model failure), or a model that cannot be
+/// opened or is not the map's.
 pub fn localize_all(
     relocalizer: &Relocalizer,
     extractor: &ExtractorConfig,
+    global: Option<&GlobalNetConfig>,
     queries: &[BatchQuery],
     threads: usize,
     progress: &(dyn Fn(usize) + Sync),
@@ -42,14 +45,14 @@ pub fn localize_all(
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<QueryOutcome>>> = Mutex::new(vec![None; queries.len()]);
     let failure: Mutex<Option<Error>> = Mutex::new(None);
-    let mut extractors = Vec::with_capacity(threads);
+    let mut workers = Vec::with_capacity(threads);
     for _ in 0..threads {
-        let ex = Extractor::new(extractor)?;
-        relocalizer.check_extractor(&ex)?;
-        extractors.push(ex);
+        let nets = QueryNets::open(extractor, global)?;
+        relocalizer.check_nets(&nets)?;
+        workers.push(nets);
     }
     std::thread::scope(|s| {
-        for mut ex in extractors {
+        for mut nets in workers {
             let (next, results, failure) = (&next, &results, &failure);
             s.spawn(move || loop {
                 if failure.lock().map_or(true, |f| f.is_some()) {
@@ -57,9 +60,12 @@ pub fn localize_all(
                 }
                 let k = next.fetch_add(1, Ordering::SeqCst);
                 let Some(q) = queries.get(k) else { return };
-                let r = GrayImage::load(&q.spec.path).and_then(|img| {
-                    relocalizer.localize(&mut ex, &img, &q.camera, q.prior.as_ref())
-                });
+                let r = relocalizer.localize_photo(
+                    &mut nets,
+                    &q.spec.path,
+                    &q.camera,
+                    q.prior.as_ref(),
+                );
                 match r {
                     Ok(o) => {
                         if let Ok(mut v) = results.lock() {

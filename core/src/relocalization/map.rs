@@ -47,6 +47,16 @@ pub struct FeatureModelId {
     pub sha256: String,
 }
 
+/// Where a query's global descriptor comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GlobalSource {
+    /// VLAD of the query's own local descriptors over the map's vocabulary.
+    Vlad(Vocabulary),
+    /// A NetVLAD-style network ([`crate::retrieval::GlobalNet`]): queries must run the model
+    /// the map was built with (name and sha256 of its file).
+    Network(FeatureModelId),
+}
+
 /// A map for relocalization.
 #[derive(Debug, Clone)]
 pub struct LocalizationMap {
@@ -58,8 +68,8 @@ pub struct LocalizationMap {
     pub images: Vec<DbImage>,
     /// 3-D points, map frame.
     pub points: Vec<Point3<f64>>,
-    /// The VLAD vocabulary of the map's global descriptors.
-    pub vocabulary: Vocabulary,
+    /// How queries compute the global descriptor the map's images were described with.
+    pub global_source: GlobalSource,
     /// Global descriptors, row `i` for `images[i]`.
     pub global: GlobalIndex,
     /// Per image, `(other image index, shared 3-D points)`, most shared first.
@@ -71,8 +81,8 @@ pub struct LocalizationMap {
 
 impl LocalizationMap {
     /// Checks that the parts agree: one global descriptor and one covisibility list per image,
-    /// one 3-D point slot per keypoint, point indices in range, descriptor dimensions equal to
-    /// the vocabulary's, the feature kind's name equal to the model's.
+    /// one 3-D point slot per keypoint, point indices in range, one local descriptor dimension
+    /// (for VLAD maps, the vocabulary's), the feature kind's name equal to the model's.
     ///
     /// # Errors
     /// [`Error::Config`] naming the first disagreement.
@@ -95,20 +105,25 @@ impl LocalizationMap {
                 self.covisibility.len()
             ));
         }
-        if self.global.dim() != self.vocabulary.k * self.vocabulary.dim {
-            return bad(format!(
-                "global descriptors of {} values, vocabulary of {} x {}",
-                self.global.dim(),
-                self.vocabulary.k,
-                self.vocabulary.dim
-            ));
+        if let GlobalSource::Vlad(v) = &self.global_source {
+            if self.global.dim() != v.k * v.dim {
+                return bad(format!(
+                    "global descriptors of {} values, vocabulary of {} x {}",
+                    self.global.dim(),
+                    v.k,
+                    v.dim
+                ));
+            }
         }
+        let dim = self.descriptor_dim();
         for (i, im) in self.images.iter().enumerate() {
             let f = &im.features;
-            if f.dim != self.vocabulary.dim && !f.keypoints.is_empty() {
+            if Some(f.dim) != dim && !f.keypoints.is_empty() {
                 return bad(format!(
-                    "image {}: {}-D descriptors, vocabulary {}-D",
-                    im.name, f.dim, self.vocabulary.dim
+                    "image {}: {}-D descriptors, the map's are {}-D",
+                    im.name,
+                    f.dim,
+                    dim.unwrap_or(0)
                 ));
             }
             if f.descriptors.len() != f.keypoints.len() * f.dim
@@ -149,6 +164,19 @@ impl LocalizationMap {
                 .max()
                 .filter(|&n| n > 0)
         })
+    }
+
+    /// Dimension of the local descriptors: the vocabulary's for VLAD maps, else that of the
+    /// first image with keypoints (`None` when there is none).
+    pub fn descriptor_dim(&self) -> Option<usize> {
+        match &self.global_source {
+            GlobalSource::Vlad(v) => Some(v.dim),
+            GlobalSource::Network(_) => self
+                .images
+                .iter()
+                .find(|im| !im.features.keypoints.is_empty())
+                .map(|im| im.features.dim),
+        }
     }
 
     /// Index of the image with this name.
@@ -193,7 +221,7 @@ impl LocalizationMap {
             feature_kind: self.feature_kind,
             images,
             points: self.points.clone(),
-            vocabulary: self.vocabulary.clone(),
+            global_source: self.global_source.clone(),
             global,
             covisibility,
             max_keypoints: self.max_keypoints,

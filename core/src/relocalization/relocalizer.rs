@@ -1,8 +1,9 @@
 //! [`Relocalizer`]: one query photo against a [`LocalizationMap`], the steps of the paper's
 //! section III-B (after hloc's `localize_sfm`):
 //!
-//! 1. local features with the map's own model (another model is refused) and the VLAD
-//!    global descriptor over the map's vocabulary;
+//! 1. local features with the map's own model (another model is refused) and the global
+//!    descriptor the map was described with: VLAD over the map's vocabulary, or the map's
+//!    NetVLAD-style network ([`QueryNets`]);
 //! 2. the top-k database images by cosine similarity (with a [`PositionPrior`], only among the
 //!    images whose camera centre is within its radius);
 //! 3. scene clusters of the retrieved images ([`scene_clusters`]), largest first;
@@ -26,23 +27,48 @@ use rayon::prelude::*;
 use super::camera::QueryCamera;
 use super::cluster::{scene_clusters, Cluster};
 use super::config::RelocConfig;
-use super::map::LocalizationMap;
+use super::map::{GlobalSource, LocalizationMap};
 use super::pnp::{solve_pnp, PnpPose};
 use super::prior::{CentreIndex, PositionPrior};
 use crate::features::lighterglue::LighterGluePool;
 use crate::features::matching::match_descriptors;
-use crate::features::{Extractor, FeatureKind, Features, GrayImage, LocalFeatures, MatchConfig};
+use crate::features::{
+    Extractor, ExtractorConfig, FeatureKind, Features, GrayImage, LocalFeatures, MatchConfig,
+};
 use crate::fusion::observations::camera_yaw;
 use crate::fusion::Fix;
-use crate::retrieval::{select_top, vlad};
+use crate::retrieval::{select_top, vlad, GlobalNet, GlobalNetConfig, RgbImage};
 use crate::{Error, Result};
+
+/// One worker's networks for queries: the local-feature extractor and, for a map whose
+/// global descriptors come from a network, that network (both need `&mut` to run).
+#[derive(Debug)]
+pub struct QueryNets {
+    /// Local features (the map's model).
+    pub extractor: Extractor,
+    /// The map's global network; `None` for VLAD maps.
+    pub global: Option<GlobalNet>,
+}
+
+impl QueryNets {
+    /// Opens the extractor of `extractor` and, when given, the global network of `global`.
+    ///
+    /// # Errors
+    /// A model that cannot be opened.
+    pub fn open(extractor: &ExtractorConfig, global: Option<&GlobalNetConfig>) -> Result<Self> {
+        Ok(Self {
+            extractor: Extractor::new(extractor)?,
+            global: global.map(GlobalNet::new).transpose()?,
+        })
+    }
+}
 
 /// Wall time of each stage of one query, milliseconds.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct StageTimes {
     /// Local features (network + decoding).
     pub features_ms: f64,
-    /// Global descriptor (VLAD).
+    /// Global descriptor (VLAD or the global network).
     pub global_ms: f64,
     /// Retrieval and clustering.
     pub retrieval_ms: f64,
@@ -327,41 +353,128 @@ impl Relocalizer {
         Ok(())
     }
 
-    /// Localizes one photo; `extractor` is the caller's (one per thread) and must run the map's
-    /// model. `camera` is the photo's calibration (scaled when the photo has another size).
+    /// Refuses networks that are not the map's: the extractor's model (as
+    /// [`Relocalizer::check_extractor`]) and, for a map described by a network, a missing or
+    /// different global model; a global model for a VLAD map is refused too.
     ///
     /// # Errors
-    /// Another feature model, a failing network or OpenCV call, a bad prior.
-    pub fn localize(
+    /// [`Error::Config`] naming the models.
+    pub fn check_nets(&self, nets: &QueryNets) -> Result<()> {
+        self.check_extractor(&nets.extractor)?;
+        match (&self.map.global_source, &nets.global) {
+            (GlobalSource::Vlad(_), None) => Ok(()),
+            (GlobalSource::Vlad(_), Some(net)) => Err(Error::Config(format!(
+                "the map's global descriptors are VLAD; the global model {} is not used by it: \
+                 leave it out",
+                net.model().path.display()
+            ))),
+            (GlobalSource::Network(want), None) => Err(Error::Config(format!(
+                "the map's global descriptors come from model `{}` (sha256 {}): pass that ONNX \
+                 model (--global-model PATH)",
+                want.name, want.sha256
+            ))),
+            (GlobalSource::Network(want), Some(net)) => {
+                let m = net.model();
+                if m.name == want.name && m.sha256 == want.sha256 {
+                    Ok(())
+                } else {
+                    Err(Error::Config(format!(
+                        "the map was described with global model `{}` (sha256 {}), the query \
+                         runs `{}` (sha256 {}, {}): use the map's model",
+                        want.name,
+                        want.sha256,
+                        m.name,
+                        m.sha256,
+                        m.path.display()
+                    )))
+                }
+            }
+        }
+    }
+
+    /// Localizes the photo at `path` with this worker's `nets` (the map's models, see
+    /// [`Relocalizer::check_nets`]). `camera` is the photo's calibration (scaled when the photo
+    /// has another size).
+    ///
+    /// # Errors
+    /// An unreadable photo, networks that are not the map's, a failing network or OpenCV call,
+    /// a bad prior.
+    pub fn localize_photo(
         &self,
-        extractor: &mut Extractor,
-        image: &GrayImage,
+        nets: &mut QueryNets,
+        path: &std::path::Path,
         camera: &QueryCamera,
         prior: Option<&PositionPrior>,
     ) -> Result<QueryOutcome> {
-        self.check_extractor(extractor)?;
+        self.check_nets(nets)?;
         let start = Instant::now();
-        let mut features = extractor.extract(image)?;
+        let image = GrayImage::load(path)?;
+        let mut features = nets.extractor.extract(&image)?;
         if let Some(n) = self.query_keypoints() {
             // Keypoints come best first: this is the extractor's own top-n.
             features.keypoints.truncate(n);
             features.descriptors.truncate(n * features.dim);
         }
         let features_ms = ms(start);
+        let t = Instant::now();
+        let global = match (&self.map.global_source, nets.global.as_mut()) {
+            (GlobalSource::Network(_), Some(net)) => net.describe(&RgbImage::load(path)?)?,
+            _ => self.vlad_descriptor(&features)?,
+        };
+        let global_ms = ms(t);
         let camera = camera.scaled_to(image.width() as u32, image.height() as u32);
-        let mut out = self.localize_features(&features, &camera, prior)?;
+        let mut out = self.localize_described(&features, &global, &camera, prior)?;
         out.times.features_ms = features_ms;
+        out.times.global_ms = global_ms;
         out.times.total_ms = ms(start);
         Ok(out)
     }
 
-    /// Steps 2-6 on features already extracted (with the map's model; the caller vouches).
+    /// The VLAD descriptor of `features` over the map's vocabulary.
     ///
     /// # Errors
-    /// A bad prior, descriptors of another dimension, a failing OpenCV call.
+    /// A map described by a network (its descriptor needs the photo), descriptors of another
+    /// dimension.
+    fn vlad_descriptor(&self, features: &Features) -> Result<Vec<f32>> {
+        match &self.map.global_source {
+            GlobalSource::Vlad(v) => vlad(v, &features.descriptors),
+            GlobalSource::Network(m) => Err(Error::Config(format!(
+                "the map's global descriptors come from model `{}`: localize the photo with \
+                 that model (QueryNets), not its features alone",
+                m.name
+            ))),
+        }
+    }
+
+    /// Steps 1 (VLAD) to 6 on features already extracted (with the map's model; the caller
+    /// vouches), for maps with VLAD global descriptors.
+    ///
+    /// # Errors
+    /// A map described by a network, a bad prior, descriptors of another dimension, a failing
+    /// OpenCV call.
     pub fn localize_features(
         &self,
         features: &Features,
+        camera: &QueryCamera,
+        prior: Option<&PositionPrior>,
+    ) -> Result<QueryOutcome> {
+        let t = Instant::now();
+        let g = self.vlad_descriptor(features)?;
+        let global_ms = ms(t);
+        let mut out = self.localize_described(features, &g, camera, prior)?;
+        out.times.global_ms = global_ms;
+        out.times.total_ms += global_ms;
+        Ok(out)
+    }
+
+    /// Steps 2-6 on features and the global descriptor `g` already computed.
+    ///
+    /// # Errors
+    /// A bad prior, descriptors of another dimension, a failing OpenCV call.
+    fn localize_described(
+        &self,
+        features: &Features,
+        g: &[f32],
         camera: &QueryCamera,
         prior: Option<&PositionPrior>,
     ) -> Result<QueryOutcome> {
@@ -372,12 +485,9 @@ impl Relocalizer {
             keypoints: features.keypoints.len(),
             ..QueryOutcome::default()
         };
-        let t = Instant::now();
-        let g = vlad(&map.vocabulary, &features.descriptors)?;
-        out.times.global_ms = ms(t);
 
         let t = Instant::now();
-        let scores = map.global.scores(&g)?;
+        let scores = map.global.scores(g)?;
         let retrieved: Vec<usize> = match prior {
             None => select_top(&scores, self.config.top_k, None)
                 .iter()
@@ -534,7 +644,7 @@ impl Relocalizer {
         cluster: &Cluster,
         query_kp: &[[f64; 2]],
     ) -> Result<Correspondences> {
-        let dim = self.map.vocabulary.dim;
+        let dim = self.map.descriptor_dim().unwrap_or(features.dim);
         if features.dim != dim {
             return Err(Error::Config(format!(
                 "query descriptors are {}-D, the map's {dim}-D",

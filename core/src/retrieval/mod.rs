@@ -4,15 +4,18 @@
 //! - [`kmeans`]: the vocabulary (k-means++ and Lloyd, deterministic seed, serialisable).
 //! - [`vlad`]: VLAD with intra- and power normalisation (the default global descriptor; no
 //!   weights needed).
+//! - [`netvlad`]: a user's NetVLAD-style ONNX model (RGB image in, one vector out).
 //! - [`search`]: top-k by cosine similarity.
 //!
 //! [`GlobalKind`] names the descriptor a map was built with.
 
 pub mod kmeans;
+pub mod netvlad;
 pub mod search;
 pub mod vlad;
 
 pub use kmeans::{train_vocabulary, KMeansConfig, Vocabulary};
+pub use netvlad::{GlobalNet, GlobalNetConfig, RgbImage, NETVLAD_NAME};
 pub use search::{select_top, GlobalIndex, Hit};
 pub use vlad::{l2_normalize, vlad, vlad_many};
 

@@ -1,11 +1,19 @@
-//! The `vlad` global backend of the build: a k-means vocabulary trained on the map's own local
-//! descriptors ([`reloc_pdr_core::retrieval`]), then one VLAD vector per database image. The
-//! vocabulary is stored in the map (blob [`VOCABULARY_BLOB`]) so that queries use the same one.
+//! The global backends of the build:
+//! - [`VladBackend`] (`vlad`): a k-means vocabulary trained on the map's own local descriptors
+//!   ([`reloc_pdr_core::retrieval`]), then one VLAD vector per database image. The vocabulary is
+//!   stored in the map (blob [`VOCABULARY_BLOB`]) so that queries use the same one.
+//! - [`NetVladBackend`] (`netvlad`): a user's NetVLAD-style ONNX model
+//!   ([`reloc_pdr_core::retrieval::GlobalNet`]) on every database photo; the map records the
+//!   model's sha256, and queries must run the same file.
+
+use std::sync::Mutex;
 
 use sha2::{Digest, Sha256};
 
-use reloc_pdr_core::retrieval::{train_vocabulary, vlad_many, KMeansConfig};
-use reloc_pdr_core::Result;
+use reloc_pdr_core::retrieval::{
+    train_vocabulary, vlad_many, GlobalNet, GlobalNetConfig, KMeansConfig,
+};
+use reloc_pdr_core::{Error, Result};
 
 use super::{GlobalBackend, GlobalOutput};
 use crate::store::{ImageFeatures, ModelId};
@@ -42,6 +50,7 @@ impl GlobalBackend for VladBackend {
     fn describe(
         &self,
         images: &[(u32, std::path::PathBuf, &ImageFeatures)],
+        tick: &(dyn Fn() + Sync),
     ) -> Result<GlobalOutput> {
         let dim = images.first().map_or(0, |i| i.2.dim);
         // A deterministic training sample: the best-scored descriptors of every image, in equal
@@ -55,9 +64,78 @@ impl GlobalBackend for VladBackend {
         let vocab = train_vocabulary(&sample, dim, &self.kmeans)?;
         let slices: Vec<&[f32]> = images.iter().map(|i| i.2.descriptors.as_slice()).collect();
         let vectors = vlad_many(&vocab, &slices)?;
+        images.iter().for_each(|_| tick());
         Ok(GlobalOutput {
             descriptors: images.iter().map(|i| i.0).zip(vectors).collect(),
             blobs: vec![(VOCABULARY_BLOB.to_owned(), vocab.to_bytes())],
+        })
+    }
+}
+
+/// A NetVLAD-style ONNX model on every database photo (one session, run image by image).
+#[derive(Debug)]
+pub struct NetVladBackend {
+    net: Mutex<GlobalNet>,
+    model: ModelId,
+}
+
+impl NetVladBackend {
+    /// Opens the model of `config` (its interface is checked, see [`GlobalNet::new`]).
+    ///
+    /// # Errors
+    /// A missing or unusable model (named).
+    pub fn new(config: &GlobalNetConfig) -> Result<Self> {
+        let net = GlobalNet::new(config)?;
+        let model = ModelId {
+            name: net.model().name.clone(),
+            sha256: net.model().sha256.clone(),
+        };
+        Ok(Self {
+            net: Mutex::new(net),
+            model,
+        })
+    }
+}
+
+impl GlobalBackend for NetVladBackend {
+    fn model(&self) -> ModelId {
+        self.model.clone()
+    }
+
+    fn uses_local_features(&self) -> bool {
+        false
+    }
+
+    fn describe(
+        &self,
+        images: &[(u32, std::path::PathBuf, &ImageFeatures)],
+        tick: &(dyn Fn() + Sync),
+    ) -> Result<GlobalOutput> {
+        let mut net = self
+            .net
+            .lock()
+            .map_err(|_| Error::Config("the global model's session was poisoned".into()))?;
+        let mut descriptors = Vec::with_capacity(images.len());
+        let mut dim = None;
+        for (id, path, _) in images {
+            let v = net.describe_path(path)?;
+            if *dim.get_or_insert(v.len()) != v.len() {
+                return Err(Error::model(
+                    &net.model().path,
+                    format!(
+                        "{}: a {}-D descriptor, earlier images gave {}-D",
+                        path.display(),
+                        v.len(),
+                        dim.unwrap_or(0)
+                    ),
+                ));
+            }
+            descriptors.push((*id, v));
+            tick();
+        }
+        Ok(GlobalOutput {
+            descriptors,
+            blobs: Vec::new(),
         })
     }
 }

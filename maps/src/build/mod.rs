@@ -67,12 +67,22 @@ pub trait FeatureBackend: Sync {
 pub trait GlobalBackend: Sync {
     /// The model's identity (for VLAD, of its vocabulary settings).
     fn model(&self) -> ModelId;
+    /// Whether [`GlobalBackend::describe`] reads the images' local features (VLAD does; a
+    /// network reads the photos only, so callers may skip extraction).
+    fn uses_local_features(&self) -> bool {
+        true
+    }
     /// One descriptor per image (in the given order), and named blobs the map keeps (e.g. the
-    /// VLAD vocabulary) — the backend may learn from the features first.
+    /// VLAD vocabulary) — the backend may learn from the features first. `tick` is called once
+    /// per image described (progress).
     ///
     /// # Errors
     /// A failing network, an unreadable image.
-    fn describe(&self, images: &[(u32, PathBuf, &ImageFeatures)]) -> Result<GlobalOutput>;
+    fn describe(
+        &self,
+        images: &[(u32, PathBuf, &ImageFeatures)],
+        tick: &(dyn Fn() + Sync),
+    ) -> Result<GlobalOutput>;
 }
 
 /// What a [`GlobalBackend`] produces.

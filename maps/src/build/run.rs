@@ -476,12 +476,12 @@ fn finish_map(
     let t = Instant::now();
     let global_out = match global {
         Some(g) => {
-            progress(ProgressEvent::Start(Stage::Global, 1));
+            progress(ProgressEvent::Start(Stage::Global, feats.len()));
             let input: Vec<(u32, PathBuf, &ImageFeatures)> = feats
                 .iter()
                 .map(|(id, f)| (*id, config.images_dir.join(&model.images[id].name), f))
                 .collect();
-            let out = g.describe(&input)?;
+            let out = g.describe(&input, &|| progress(ProgressEvent::Advance(Stage::Global)))?;
             progress(ProgressEvent::Finish(Stage::Global));
             Some((g.model(), out))
         }

@@ -1,15 +1,16 @@
 //! [`Map::localization_map`]: the whole map loaded into core's
 //! [`LocalizationMap`](reloc_pdr_core::relocalization::LocalizationMap) for relocalization
-//! (images and cameras, features, 3-D point of every keypoint, 3-D points, VLAD vocabulary and
-//! global descriptors, covisibility), through the store's public read API.
+//! (images and cameras, features, 3-D point of every keypoint, 3-D points, the global
+//! descriptors and how queries compute theirs, covisibility), through the store's public read
+//! API.
 
 use std::collections::HashMap;
 
 use reloc_pdr_core::features::FeatureKind;
 use reloc_pdr_core::relocalization::{
-    features_from_parts, DbImage, FeatureModelId, LocalizationMap, QueryCamera,
+    features_from_parts, DbImage, FeatureModelId, GlobalSource, LocalizationMap, QueryCamera,
 };
-use reloc_pdr_core::retrieval::{GlobalIndex, Vocabulary};
+use reloc_pdr_core::retrieval::{GlobalIndex, Vocabulary, NETVLAD_NAME};
 use reloc_pdr_core::{Error, Result};
 
 use super::Map;
@@ -30,12 +31,12 @@ pub fn query_camera(camera: &Camera) -> Result<QueryCamera> {
 }
 
 impl Map {
-    /// Loads everything relocalization needs. The map must be a finished map with VLAD global
-    /// descriptors for every image.
+    /// Loads everything relocalization needs. The map must be a finished map with global
+    /// descriptors for every image: VLAD (with its vocabulary) or from a `netvlad` model.
     ///
     /// # Errors
-    /// A map without global descriptors or vocabulary, an unknown feature model name, corrupt
-    /// rows (each names the map file).
+    /// A map without global descriptors or vocabulary, an unknown feature or global model
+    /// name, corrupt rows (each names the map file).
     pub fn localization_map(&self) -> Result<LocalizationMap> {
         let path = self.path().to_path_buf();
         let bad = |m: String| Error::invalid(&path, m);
@@ -46,22 +47,27 @@ impl Map {
                 meta.feature_model.name
             ))
         })?;
-        match &meta.global_model {
-            Some(g) if g.name.starts_with("vlad") => {}
+        let global_source = match &meta.global_model {
+            Some(g) if g.name.starts_with("vlad") => GlobalSource::Vlad(
+                Vocabulary::from_bytes(
+                    &self
+                        .blob(VOCABULARY_BLOB)?
+                        .ok_or_else(|| bad(format!("the map has no `{VOCABULARY_BLOB}` blob")))?,
+                )
+                .map_err(|e| bad(e.to_string()))?,
+            ),
+            Some(g) if g.name == NETVLAD_NAME => GlobalSource::Network(FeatureModelId {
+                name: g.name.clone(),
+                sha256: g.sha256.clone(),
+            }),
             Some(g) => {
                 return Err(bad(format!(
-                    "global model `{}`: relocalization reads VLAD maps only",
-                    g.name
-                )))
+                "global model `{}` is not one this program runs (known: vlad-k*, {NETVLAD_NAME})",
+                g.name
+            )))
             }
             None => return Err(bad("the map has no global descriptors: rebuild it".into())),
-        }
-        let vocabulary = Vocabulary::from_bytes(
-            &self
-                .blob(VOCABULARY_BLOB)?
-                .ok_or_else(|| bad(format!("the map has no `{VOCABULARY_BLOB}` blob")))?,
-        )
-        .map_err(|e| bad(e.to_string()))?;
+        };
         let cameras: HashMap<u32, QueryCamera> = self
             .cameras()?
             .iter()
@@ -149,7 +155,7 @@ impl Map {
             feature_kind,
             images,
             points: points.iter().map(|p| p.xyz).collect(),
-            vocabulary,
+            global_source,
             global,
             covisibility,
             max_keypoints: meta.max_keypoints,

@@ -7,10 +7,12 @@ use std::sync::Mutex;
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 
+use reloc_pdr_core::features::runtime::intra_threads_per_worker;
 use reloc_pdr_core::features::{ExtractorConfig, FeatureKind, MatchConfig};
 use reloc_pdr_core::relocalization::read_query_list;
+use reloc_pdr_core::retrieval::{GlobalKind, GlobalNetConfig};
 use reloc_pdr_maps::build::features::OrtFeatures;
-use reloc_pdr_maps::build::global::VladBackend;
+use reloc_pdr_maps::build::global::{NetVladBackend, VladBackend};
 use reloc_pdr_maps::build::{
     run, BuildConfig, FrameSource, GlobalBackend, ProgressEvent, ShardSpec, Work,
 };
@@ -50,7 +52,8 @@ pub struct Args {
     /// Global descriptor: vlad (no weights) or netvlad (--global-model).
     #[arg(long, default_value = "vlad")]
     global: String,
-    /// NetVLAD ONNX model (RGB in, one vector out).
+    /// NetVLAD-style ONNX model for --global netvlad: one RGB input [1,3,H,W] in [0,1], one
+    /// vector out. Queries against the map must pass the same file.
     #[arg(long)]
     global_model: Option<PathBuf>,
     /// Extract and match shard K of N (1-based) into --out.
@@ -164,16 +167,28 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     config.validate()?;
 
     let vlad = VladBackend::default();
-    let global: Option<&dyn GlobalBackend> = match args.global.as_str() {
-        "vlad" => Some(&vlad),
-        "netvlad" => bail!(
-            "--global netvlad: the NetVLAD ONNX backend is not part of this build yet; use --global vlad"
-        ),
-        other => bail!("unknown --global `{other}` (known: vlad, netvlad)"),
+    let netvlad;
+    let global: Option<&dyn GlobalBackend> = match GlobalKind::parse(&args.global)? {
+        GlobalKind::Vlad => {
+            if args.global_model.is_some() {
+                bail!("--global-model is only used with --global netvlad");
+            }
+            Some(&vlad)
+        }
+        GlobalKind::Netvlad => {
+            let Some(model) = &args.global_model else {
+                bail!(
+                    "--global netvlad needs --global-model PATH: an ONNX model with one RGB input \
+                     [1,3,H,W] in [0,1] and one vector out (no NetVLAD weights ship with reloc-pdr)"
+                );
+            };
+            netvlad = NetVladBackend::new(&GlobalNetConfig {
+                intra_threads: intra_threads_per_worker(1),
+                ..GlobalNetConfig::new(model.clone())
+            })?;
+            Some(&netvlad)
+        }
     };
-    if args.global_model.is_some() && args.global != "netvlad" {
-        bail!("--global-model is only used with --global netvlad");
-    }
     let features = feature_pool(
         kind,
         args.feature_model.clone(),

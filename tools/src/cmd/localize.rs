@@ -15,6 +15,7 @@ use reloc_pdr_core::relocalization::{
     localize_all, median_p90, read_clock_offset, read_query_list, write_log, write_results,
     BatchQuery, LocalizedImage, PnpConfig, PositionPrior, QueryCamera, RelocConfig, Relocalizer,
 };
+use reloc_pdr_core::retrieval::GlobalNetConfig;
 use reloc_pdr_core::trajectory::read_tum;
 use reloc_pdr_eval::localization::interpolate;
 use reloc_pdr_maps::store::{query_camera, Map};
@@ -107,6 +108,9 @@ pub struct Args {
     /// The local-feature ONNX model (default: .deps/models/<map's feature>.onnx).
     #[arg(long)]
     feature_model: Option<PathBuf>,
+    /// The map's NetVLAD-style ONNX model, for maps built with --global netvlad.
+    #[arg(long, value_name = "PATH")]
+    global_model: Option<PathBuf>,
     /// Matcher: mutual nearest neighbours with the map's feature preset, or XFeat's learned
     /// LighterGlue (XFeat maps only; about a second per query on 2 cores).
     #[arg(long, value_enum, default_value_t)]
@@ -229,7 +233,18 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         bar.set_style(style.progress_chars("=> "));
     }
     let started = std::time::Instant::now();
-    let outcomes = localize_all(&reloc, &extractor, &queries, args.threads, &|_| bar.inc(1))?;
+    let global = args.global_model.clone().map(|m| GlobalNetConfig {
+        intra_threads: extractor.intra_threads,
+        ..GlobalNetConfig::new(m)
+    });
+    let outcomes = localize_all(
+        &reloc,
+        &extractor,
+        global.as_ref(),
+        &queries,
+        args.threads,
+        &|_| bar.inc(1),
+    )?;
     bar.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
 

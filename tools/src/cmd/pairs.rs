@@ -1,13 +1,17 @@
 //! `reloc-pdr pairs`: retrieval pairs for COLMAP mapping (`reloc_pdr_maps::mapping_pairs`),
-//! each image's top-K most similar others by VLAD, in hloc's `name0 name1` format.
+//! each image's top-K most similar others by VLAD (or a NetVLAD-style model, `--model`), in
+//! hloc's `name0 name1` format.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
 
+use reloc_pdr_core::features::runtime::intra_threads_per_worker;
 use reloc_pdr_core::features::FeatureKind;
-use reloc_pdr_maps::build::global::VladBackend;
+use reloc_pdr_core::retrieval::GlobalNetConfig;
+use reloc_pdr_maps::build::global::{NetVladBackend, VladBackend};
+use reloc_pdr_maps::build::GlobalBackend;
 use reloc_pdr_maps::mapping_pairs::{list_images, retrieval_pairs, write_pairs};
 
 use super::build_map::{feature_pool, Bars, DEFAULT_MAX_KEYPOINTS};
@@ -31,7 +35,8 @@ pub struct Args {
     /// The local-feature ONNX model (default: .deps/models/xfeat.onnx).
     #[arg(long)]
     feature_model: Option<PathBuf>,
-    /// A NetVLAD ONNX model instead of VLAD (not part of this build yet: refused).
+    /// A NetVLAD-style ONNX model instead of VLAD (one RGB input [1,3,H,W] in [0,1], one
+    /// vector out); local features are then not extracted.
     #[arg(long)]
     model: Option<PathBuf>,
     /// Keypoints kept per image.
@@ -44,13 +49,6 @@ pub struct Args {
 
 /// Runs the command.
 pub fn execute(args: Args) -> anyhow::Result<()> {
-    if let Some(m) = &args.model {
-        bail!(
-            "--model {}: the NetVLAD ONNX backend is not part of this build yet; leave --model \
-             out to use VLAD over the images' own local features",
-            m.display()
-        );
-    }
     if args.top == 0 {
         bail!("--top must be at least 1");
     }
@@ -60,18 +58,37 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     let t = Instant::now();
     let kind: FeatureKind = args.features.parse()?;
     let names = list_images(&args.images)?;
-    let features = feature_pool(
-        kind,
-        args.feature_model.clone(),
-        args.max_keypoints,
-        args.workers,
-    )?;
-    let vlad = VladBackend::default();
     let bars = Bars::new();
-    let pairs = retrieval_pairs(&args.images, &names, args.top, &features, &vlad, &|e| {
-        bars.event(e)
-    })
-    .with_context(|| format!("pairs for {}", args.images.display()))?;
+    let progress = |e| bars.event(e);
+    let (pairs, global_name) = match &args.model {
+        Some(model) => {
+            let net = NetVladBackend::new(&GlobalNetConfig {
+                intra_threads: intra_threads_per_worker(1),
+                ..GlobalNetConfig::new(model.clone())
+            })?;
+            let pairs = retrieval_pairs(&args.images, &names, args.top, None, &net, &progress);
+            (pairs, format!("{} {}", net.model().name, model.display()))
+        }
+        None => {
+            let features = feature_pool(
+                kind,
+                args.feature_model.clone(),
+                args.max_keypoints,
+                args.workers,
+            )?;
+            let vlad = VladBackend::default();
+            let pairs = retrieval_pairs(
+                &args.images,
+                &names,
+                args.top,
+                Some(&features),
+                &vlad,
+                &progress,
+            );
+            (pairs, vlad.name())
+        }
+    };
+    let pairs = pairs.with_context(|| format!("pairs for {}", args.images.display()))?;
     write_pairs(&args.out, &names, &pairs)?;
     println!(
         "{}: {} pairs over {} images (top {} each, {}), {:.1} s",
@@ -79,7 +96,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         pairs.len(),
         names.len(),
         args.top,
-        vlad.name(),
+        global_name,
         t.elapsed().as_secs_f64()
     );
     Ok(())

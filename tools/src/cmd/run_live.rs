@@ -14,6 +14,7 @@ use reloc_pdr_core::live::output::{write_fix_observations, write_jobs_log};
 use reloc_pdr_core::live::{run_live, LiveConfig, LiveOutput, PhotoStream, PriorConfig};
 use reloc_pdr_core::pdr::PdrConfig;
 use reloc_pdr_core::relocalization::{QueryCamera, RelocConfig, Relocalizer};
+use reloc_pdr_core::retrieval::GlobalNetConfig;
 use reloc_pdr_maps::store::query_camera;
 use reloc_pdr_maps::store::Map;
 use serde::Serialize;
@@ -66,6 +67,9 @@ pub struct LiveArgs {
     /// With --map: the local-feature ONNX model (default: .deps/models/<map's feature>.onnx).
     #[arg(long, value_name = "PATH")]
     pub feature_model: Option<PathBuf>,
+    /// With --map: the map's NetVLAD-style ONNX model, for maps built with --global netvlad.
+    #[arg(long, value_name = "PATH")]
+    pub global_model: Option<PathBuf>,
     /// With --map: database images retrieved per photo.
     #[arg(long, value_name = "K", default_value_t = 10)]
     pub top_k: usize,
@@ -118,6 +122,7 @@ impl LiveArgs {
             ("--summary-json", self.summary_json.is_some()),
             ("--camera", self.camera.is_some()),
             ("--feature-model", self.feature_model.is_some()),
+            ("--global-model", self.global_model.is_some()),
             ("--max-cluster", self.max_cluster.is_some()),
             ("--no-aliasing-check", self.no_aliasing_check),
             ("--match-cluster-points", self.match_cluster_points),
@@ -289,7 +294,11 @@ pub fn run_map(
     }
     extractor.intra_threads = intra_threads;
     extractor.decoder.max_keypoints = reloc.query_keypoints();
-    let workers = MapLocalizer::workers(&reloc, &extractor, &camera, n_workers)
+    let global = live_args.global_model.clone().map(|m| GlobalNetConfig {
+        intra_threads,
+        ..GlobalNetConfig::new(m)
+    });
+    let workers = MapLocalizer::workers(&reloc, &extractor, global.as_ref(), &camera, n_workers)
         .context("cannot start the relocalization workers")?;
     let load_s = load.elapsed().as_secs_f64();
 
