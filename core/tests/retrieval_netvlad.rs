@@ -53,11 +53,7 @@ fn descriptors_are_the_models_output_l2_normalised() {
     let Some(model) = build_tiny_netvlad(dir.path(), D, None) else {
         return;
     };
-    let mut net = GlobalNet::new(&GlobalNetConfig {
-        intra_threads: 1,
-        ..GlobalNetConfig::new(model.clone())
-    })
-    .expect("open");
+    let mut net = GlobalNet::new(&GlobalNetConfig::new(model.clone(), 1)).expect("open");
     assert_eq!(net.model().name, NETVLAD_NAME);
     assert_eq!(net.model().sha256.len(), 64);
     assert_eq!(net.model().path, model);
@@ -85,11 +81,7 @@ fn a_fixed_input_size_is_honoured() {
     let Some(model) = build_tiny_netvlad(dir.path(), D, Some((32, 48))) else {
         return;
     };
-    let mut net = GlobalNet::new(&GlobalNetConfig {
-        intra_threads: 1,
-        ..GlobalNetConfig::new(model)
-    })
-    .expect("open");
+    let mut net = GlobalNet::new(&GlobalNetConfig::new(model, 1)).expect("open");
     // A 100x30 photo is resampled to the model's 48x32 (it would fail at its own size).
     let mut img = image::RgbImage::from_pixel(100, 30, image::Rgb([0, 0, 0]));
     for x in 0..50 {
@@ -110,7 +102,7 @@ fn models_of_another_interface_are_refused() {
     };
     let msg = GlobalNet::new(&GlobalNetConfig {
         resize_max: 0,
-        ..GlobalNetConfig::new(model)
+        ..GlobalNetConfig::new(model, 1)
     })
     .unwrap_err()
     .to_string();
@@ -119,7 +111,7 @@ fn models_of_another_interface_are_refused() {
     // The XFeat model takes a grey image: not a NetVLAD-style model.
     let xfeat = reloc_pdr_core::features::runtime::repo_root().join(".deps/models/xfeat.onnx");
     if xfeat.is_file() {
-        let msg = GlobalNet::new(&GlobalNetConfig::new(xfeat))
+        let msg = GlobalNet::new(&GlobalNetConfig::new(xfeat, 1))
             .unwrap_err()
             .to_string();
         assert!(
@@ -129,7 +121,7 @@ fn models_of_another_interface_are_refused() {
     }
     let junk = dir.path().join("junk.onnx");
     std::fs::write(&junk, b"junk").expect("write");
-    let msg = GlobalNet::new(&GlobalNetConfig::new(junk))
+    let msg = GlobalNet::new(&GlobalNetConfig::new(junk, 1))
         .unwrap_err()
         .to_string();
     assert!(msg.contains("junk.onnx"), "{msg}");

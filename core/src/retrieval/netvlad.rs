@@ -19,7 +19,7 @@ use ort::session::Session;
 use ort::value::Tensor;
 
 use super::vlad::l2_normalize;
-use crate::features::runtime::{open_session, sha256_file, DEFAULT_INTRA_THREADS};
+use crate::features::runtime::{open_session, sha256_file};
 use crate::features::ModelInfo;
 use crate::{Error, Result};
 
@@ -41,12 +41,12 @@ pub struct GlobalNetConfig {
 }
 
 impl GlobalNetConfig {
-    /// Defaults for `model`: resize_max 1024, 2 threads.
-    pub fn new(model: PathBuf) -> Self {
+    /// `model` run on `intra_threads` intra-op threads, with resize_max 1024.
+    pub fn new(model: PathBuf, intra_threads: usize) -> Self {
         Self {
             model,
             resize_max: DEFAULT_GLOBAL_RESIZE_MAX,
-            intra_threads: DEFAULT_INTRA_THREADS,
+            intra_threads,
         }
     }
 }
@@ -313,7 +313,7 @@ mod tests {
 
     #[test]
     fn missing_model_names_the_file() {
-        let cfg = GlobalNetConfig::new(PathBuf::from("/nonexistent/netvlad.onnx"));
+        let cfg = GlobalNetConfig::new(PathBuf::from("/nonexistent/netvlad.onnx"), 1);
         let msg = GlobalNet::new(&cfg).unwrap_err().to_string();
         assert!(msg.contains("/nonexistent/netvlad.onnx"), "{msg}");
     }

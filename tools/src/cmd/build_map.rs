@@ -182,10 +182,10 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
                      [1,3,H,W] in [0,1] and one vector out (no NetVLAD weights ship with reloc-pdr)"
                 );
             };
-            netvlad = NetVladBackend::new(&GlobalNetConfig {
-                intra_threads: intra_threads_per_worker(1),
-                ..GlobalNetConfig::new(model.clone())
-            })?;
+            netvlad = NetVladBackend::new(&GlobalNetConfig::new(
+                model.clone(),
+                intra_threads_per_worker(1),
+            ))?;
             Some(&netvlad)
         }
     };

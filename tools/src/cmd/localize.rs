@@ -233,10 +233,10 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         bar.set_style(style.progress_chars("=> "));
     }
     let started = std::time::Instant::now();
-    let global = args.global_model.clone().map(|m| GlobalNetConfig {
-        intra_threads: extractor.intra_threads,
-        ..GlobalNetConfig::new(m)
-    });
+    let global = args
+        .global_model
+        .clone()
+        .map(|m| GlobalNetConfig::new(m, extractor.intra_threads));
     let outcomes = localize_all(
         &reloc,
         &extractor,

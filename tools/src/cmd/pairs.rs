@@ -62,10 +62,10 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     let progress = |e| bars.event(e);
     let (pairs, global_name) = match &args.model {
         Some(model) => {
-            let net = NetVladBackend::new(&GlobalNetConfig {
-                intra_threads: intra_threads_per_worker(1),
-                ..GlobalNetConfig::new(model.clone())
-            })?;
+            let net = NetVladBackend::new(&GlobalNetConfig::new(
+                model.clone(),
+                intra_threads_per_worker(1),
+            ))?;
             let pairs = retrieval_pairs(&args.images, &names, args.top, None, &net, &progress);
             (pairs, format!("{} {}", net.model().name, model.display()))
         }

@@ -294,10 +294,10 @@ pub fn run_map(
     }
     extractor.intra_threads = intra_threads;
     extractor.decoder.max_keypoints = reloc.query_keypoints();
-    let global = live_args.global_model.clone().map(|m| GlobalNetConfig {
-        intra_threads,
-        ..GlobalNetConfig::new(m)
-    });
+    let global = live_args
+        .global_model
+        .clone()
+        .map(|m| GlobalNetConfig::new(m, intra_threads));
     let workers = MapLocalizer::workers(&reloc, &extractor, global.as_ref(), &camera, n_workers)
         .context("cannot start the relocalization workers")?;
     let load_s = load.elapsed().as_secs_f64();
