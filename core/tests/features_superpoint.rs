@@ -4,10 +4,12 @@
 //! except under CI (`CI` set), where that is a failure.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-use reloc_pdr_core::features::runtime::repo_root;
 use reloc_pdr_core::features::{Extractor, ExtractorConfig, FeatureKind, GrayImage, LocalFeatures};
+
+#[path = "support/onnx_venv.rs"]
+mod onnx_venv;
+use onnx_venv::build_tiny_model;
 
 const H: usize = 48;
 const W: usize = 64;
@@ -15,26 +17,12 @@ const D: usize = 256;
 
 /// Builds the model into `dir`, or `None` (skip) when the venv is missing outside CI.
 fn build_model(dir: &Path) -> Option<PathBuf> {
-    let python = repo_root().join(".deps/onnx-venv/bin/python");
-    if !python.exists() {
-        let msg = format!(
-            "{} is missing: run scripts/setup.sh (it creates .deps/onnx-venv with numpy and onnx)",
-            python.display()
-        );
-        assert!(std::env::var_os("CI").is_none(), "{msg}");
-        eprintln!("skipping: {msg}");
-        return None;
-    }
-    let out = dir.join("tiny_superpoint.onnx");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/tiny_superpoint.py");
-    let status = Command::new(&python)
-        .arg(&script)
-        .arg(&out)
-        .args([H.to_string(), W.to_string(), D.to_string()])
-        .status()
-        .expect("python runs");
-    assert!(status.success(), "{} failed", script.display());
-    Some(out)
+    let args = [H.to_string(), W.to_string(), D.to_string()];
+    build_tiny_model(
+        "tiny_superpoint.py",
+        dir.join("tiny_superpoint.onnx"),
+        &args,
+    )
 }
 
 /// The model's descriptor map, as the script defines it.

@@ -17,6 +17,10 @@ use reloc_pdr_core::shared_data::shared_path;
 mod run_cli;
 use run_cli::reloc;
 
+#[path = "support/tiny_scene.rs"]
+mod tiny_scene;
+use tiny_scene::tiny_scenario;
+
 fn xfeat() -> Option<PathBuf> {
     let Some(p) = shared_path("models/xfeat.onnx") else {
         eprintln!("RELOC_PDR_SHARED is unset: skipping build-map test");
@@ -259,23 +263,7 @@ fn tiny_scenario_map_is_metric_and_shards_equal_one_shot() {
     use reloc_pdr_maps::store::Map;
     let Some(xfeat) = xfeat() else { return };
     let dir = tempfile::tempdir().expect("tmp");
-    let tiny = match std::env::var_os("RELOC_PDR_TINY") {
-        Some(p) => PathBuf::from(p),
-        None => {
-            let t = dir.path().join("tiny");
-            let o = reloc(&[
-                "simulate",
-                "--scenario",
-                "tiny",
-                "--seed",
-                "7",
-                "--out",
-                t.to_str().expect("utf8"),
-            ]);
-            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-            t
-        }
-    };
+    let tiny = tiny_scenario(dir.path());
     let one = dir.path().join("one.db");
     build(&tiny, &one, &xfeat, &[]);
 

@@ -6,7 +6,7 @@
 //! checks the plumbing, not retrieval quality). Needs the shared XFeat model and
 //! `.deps/onnx-venv` (skipped with a message without them, outside CI).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use reloc_pdr_core::features::runtime::sha256_file;
 use reloc_pdr_core::shared_data::shared_path;
@@ -19,26 +19,12 @@ use run_cli::reloc;
 mod tiny_netvlad;
 use tiny_netvlad::build_tiny_netvlad;
 
+#[path = "support/tiny_scene.rs"]
+mod tiny_scene;
+use tiny_scene::tiny_scenario;
+
 fn s(p: &Path) -> &str {
     p.to_str().expect("utf8")
-}
-
-fn tiny_scenario(dir: &Path) -> PathBuf {
-    if let Some(p) = std::env::var_os("RELOC_PDR_TINY") {
-        return PathBuf::from(p);
-    }
-    let t = dir.join("tiny");
-    let o = reloc(&[
-        "simulate",
-        "--scenario",
-        "tiny",
-        "--seed",
-        "7",
-        "--out",
-        s(&t),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    t
 }
 
 #[test]
