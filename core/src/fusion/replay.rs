@@ -162,6 +162,16 @@ pub fn replay_into(
     source: &Path,
 ) -> Result<(Point2Smoother, Vec<f64>)> {
     let mut s = Point2Smoother::new(config)?;
+    // The log gives the final size: reserve it, so the timed updates never copy the chain.
+    let between = rows
+        .iter()
+        .filter(|r| matches!(r, LogRow::Between2 { .. }))
+        .count();
+    let priors = rows
+        .iter()
+        .filter(|r| matches!(r, LogRow::Prior2 { .. }))
+        .count();
+    s.reserve(between + 1, priors);
     let mut micros = Vec::new();
     let mut start = Instant::now();
     for (k, row) in rows.iter().enumerate() {

@@ -324,6 +324,15 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
         Ok(())
     }
 
+    /// Reserves room for `states` more states and `unaries` more unary factors. A chain whose
+    /// final size is known (a factor log replayed) then never reallocates while it grows: a
+    /// reallocation copies the whole chain inside one update, which shows as a spike at every
+    /// power-of-two length.
+    pub fn reserve(&mut self, states: usize, unaries: usize) {
+        self.nodes.reserve(states);
+        self.unaries.reserve(unaries);
+    }
+
     /// Heap bytes held by the states and factors (for memory-per-step reports).
     pub fn memory_bytes(&self) -> usize {
         self.nodes.capacity() * std::mem::size_of::<Node<D, B>>()
@@ -703,5 +712,41 @@ mod tests {
         assert_eq!(stats.eliminated, 2);
         assert!(stats.solved <= 2, "{stats:?}");
         assert!((s.estimate(51)[0] - 51.0 * 0.7).abs() < 1e-9);
+    }
+
+    /// A chain grown within what was reserved keeps its storage (no reallocation while it
+    /// grows) and solves as one grown without the reservation.
+    #[test]
+    fn reserved_chain_grows_without_reallocating() {
+        let t = Translation {
+            d: [0.7, 0.1],
+            sigma: [0.1, 0.1],
+        };
+        let grow = |reserve: bool| {
+            let mut s: ChainSmoother<2, PositionFix, Translation> =
+                ChainSmoother::new(SmootherConfig::default()).unwrap();
+            if reserve {
+                s.reserve(300, 101);
+            }
+            s.push_first(SVector::<f64, 2>::zeros()).unwrap();
+            s.add_unary(0, fix(0.0, 0.0, 0.5, Kernel::NONE)).unwrap();
+            let reserved = s.memory_bytes();
+            for k in 1..300 {
+                s.push(t).unwrap();
+                if k % 3 == 0 {
+                    s.add_unary(k, fix(0.7 * k as f64, 0.2, 0.3, Kernel::NONE))
+                        .unwrap();
+                }
+                s.update().unwrap();
+            }
+            (s, reserved)
+        };
+        let (reserved, bytes) = grow(true);
+        assert_eq!(reserved.memory_bytes(), bytes);
+        let (grown, _) = grow(false);
+        assert!(grown.memory_bytes() != bytes);
+        for k in 0..300 {
+            assert_eq!(reserved.estimate(k), grown.estimate(k), "state {k}");
+        }
     }
 }
