@@ -299,6 +299,36 @@ mod tests {
         assert!(e.contains("l.csv:5") && e.contains("init2"), "{e}");
     }
 
+    /// The replay reserves the log's final size before the first update: a log of 200 states
+    /// ends with exactly the storage reserved up front, not a grown (doubled) one.
+    #[test]
+    fn replay_reserves_the_logged_chain_up_front() {
+        let mut rows = Vec::new();
+        for i in 0..199 {
+            rows.push(LogRow::Between2 {
+                i,
+                j: i + 1,
+                d: [1.0, 0.0],
+                sigma: [0.1, 0.1],
+            });
+            if i % 4 == 0 {
+                rows.push(LogRow::Prior2 {
+                    i: i + 1,
+                    z: [i as f64 + 1.0, 0.0],
+                    sigma: [0.2, 0.2],
+                    kernel: Kernel::NONE,
+                });
+            }
+            rows.push(LogRow::Update { i: i + 1 });
+        }
+        let config = SmootherConfig::default();
+        let (s, _) = replay_into(&rows, &[], config, Path::new("l.csv")).unwrap();
+        assert_eq!(s.len(), 200);
+        let mut reserved = Point2Smoother::new(config).unwrap();
+        reserved.reserve(200, 50);
+        assert_eq!(s.memory_bytes(), reserved.memory_bytes());
+    }
+
     #[test]
     fn percentiles_use_nearest_rank() {
         let s = TimingStats::from_micros((1..=100).map(f64::from).collect(), 1, 1);
