@@ -1,7 +1,7 @@
 //! `reloc-pdr build-map`: a learned-feature map from a COLMAP model of the database images
 //! (`reloc_pdr_maps::build::run`), with progress bars and a summary.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use anyhow::{bail, Context};
@@ -182,10 +182,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
                      [1,3,H,W] in [0,1] and one vector out (no NetVLAD weights ship with reloc-pdr)"
                 );
             };
-            netvlad = NetVladBackend::new(&GlobalNetConfig::new(
-                model.clone(),
-                intra_threads_per_worker(1),
-            ))?;
+            netvlad = netvlad_backend(model)?;
             Some(&netvlad)
         }
     };
@@ -269,6 +266,15 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         println!("  gravity vs surveyed frame {g:.3} deg");
     }
     Ok(())
+}
+
+/// The NetVLAD-style network of `build-map --global netvlad` and `pairs --model`: one
+/// network describing the images in turn, so it gets the intra-op threads of a single worker.
+pub(crate) fn netvlad_backend(model: &Path) -> anyhow::Result<NetVladBackend> {
+    Ok(NetVladBackend::new(&GlobalNetConfig::new(
+        model.to_path_buf(),
+        intra_threads_per_worker(1),
+    ))?)
 }
 
 /// The extraction workers of `build-map` and `pairs`: `workers` feature networks (default: one

@@ -7,14 +7,12 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 
-use reloc_pdr_core::features::runtime::intra_threads_per_worker;
 use reloc_pdr_core::features::FeatureKind;
-use reloc_pdr_core::retrieval::GlobalNetConfig;
-use reloc_pdr_maps::build::global::{NetVladBackend, VladBackend};
+use reloc_pdr_maps::build::global::VladBackend;
 use reloc_pdr_maps::build::GlobalBackend;
 use reloc_pdr_maps::mapping_pairs::{list_images, retrieval_pairs, write_pairs};
 
-use super::build_map::{feature_pool, Bars, DEFAULT_MAX_KEYPOINTS};
+use super::build_map::{feature_pool, netvlad_backend, Bars, DEFAULT_MAX_KEYPOINTS};
 
 /// Arguments of `reloc-pdr pairs`.
 #[derive(Debug, clap::Args)]
@@ -62,10 +60,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     let progress = |e| bars.event(e);
     let (pairs, global_name) = match &args.model {
         Some(model) => {
-            let net = NetVladBackend::new(&GlobalNetConfig::new(
-                model.clone(),
-                intra_threads_per_worker(1),
-            ))?;
+            let net = netvlad_backend(model)?;
             let pairs = retrieval_pairs(&args.images, &names, args.top, None, &net, &progress);
             (pairs, format!("{} {}", net.model().name, model.display()))
         }
