@@ -195,6 +195,17 @@ pub fn read_factor_log(path: &Path) -> Result<FactorLogFile> {
                     .parse()
                     .map_err(|m: String| Error::parse(path, line, "robust", m))?;
                 let c = if robust == KernelKind::None {
+                    if !rec[8].trim().is_empty() {
+                        return Err(Error::parse(
+                            path,
+                            line,
+                            "c",
+                            format!(
+                                "`{}` given, but robust `none` takes no kernel width (leave c empty)",
+                                rec[8].trim()
+                            ),
+                        ));
+                    }
                     0.0
                 } else {
                     parse_f64(&rec[8], path, line, "c")?
@@ -358,6 +369,8 @@ mod tests {
             ("between2,0,1,x,0,1,1,none,", "z0"),
             ("prior2,0,,0,0,-1,1,none,", "s0"),
             ("prior2,0,,0,0,1,1,welsch,1", "robust"),
+            ("prior2,0,,0,0,1,1,none,abc", "c"),
+            ("prior2,0,,0,0,1,1,tukey,", "c"),
             ("loop,0,,,,,,,", "kind"),
             ("update,a,,,,,,,", "i"),
             ("update,1", "row"),
