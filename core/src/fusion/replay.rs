@@ -54,7 +54,8 @@ impl TimingStats {
             n_vars,
             n_factors,
             n_updates: micros.len(),
-            total_update_seconds: micros.iter().sum::<f64>() * 1e-6,
+            // `+ 0.0`: the empty `f64` sum is -0.0, which JSON would print as `-0.0`.
+            total_update_seconds: micros.iter().sum::<f64>() * 1e-6 + 0.0,
             median: q(0.5),
             p90: q(0.9),
             p99: q(0.99),
@@ -336,5 +337,13 @@ mod tests {
         assert_eq!(s.p90, 90.0);
         assert_eq!(s.p99, 99.0);
         assert_eq!(s.max, 100.0);
+    }
+
+    #[test]
+    fn a_log_without_updates_reports_positive_zero_time() {
+        let s = TimingStats::from_micros(Vec::new(), 1, 0);
+        assert!(s.total_update_seconds.is_sign_positive());
+        let json = serde_json::to_string(&s).unwrap();
+        assert!(json.contains("\"total_update_seconds\":0.0"), "{json}");
     }
 }
