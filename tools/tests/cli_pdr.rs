@@ -263,3 +263,36 @@ fn recording_without_gyro_warns_and_keeps_heading_zero() {
     assert_eq!(steps.len(), 36);
     assert!(steps.iter().all(|st| st.heading == 0.0 && st.y == 0.0));
 }
+
+#[test]
+fn gyroscope_cut_short_warns_what_is_dropped() {
+    // GetSensorData log: 20 s of accelerometer, the gyroscope only for its first 0.3 s
+    // (too short for a step).
+    let dir = tempfile::tempdir().unwrap();
+    let imu = dir.path().join("log.txt");
+    let mut text = String::new();
+    for i in 0..(20.0 * RATE) as usize {
+        let t = i as f64 / RATE;
+        let az = 9.81 + 2.5 * (TAU * CADENCE * t).sin();
+        text += &format!("ACCE;{t};{t};0.1;0.2;{az};3\n");
+        if t < 0.3 {
+            text += &format!("GYRO;{t};{t};0;0;0;3\n");
+        }
+    }
+    std::fs::write(&imu, text).unwrap();
+    let out = dir.path().join("traj.csv");
+    let output = reloc_pdr(&["run", "--imu", s(&imu), "--out", s(&out)]);
+    ok(&output);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("share only 0.000..0.290 s") && stderr.contains("19.7 s of accelerometer"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("0 steps, 0.0 m walked"), "{stderr}");
+    // A complete recording has no such warning.
+    let full = dir.path().join("walk.csv");
+    write_synthetic_walk(&full);
+    let output = reloc_pdr(&["run", "--imu", s(&full), "--out", s(&out)]);
+    ok(&output);
+    assert!(!String::from_utf8_lossy(&output.stderr).contains("share only"));
+}

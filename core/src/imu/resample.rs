@@ -3,7 +3,8 @@
 //! # Grid
 //! `t_k = t_0 + k / rate_hz` for `k = 0 .. n-1`, where `t_0` is the later of the two streams'
 //! first samples and the last grid time is at or before the earlier of their last samples
-//! (the span where both streams exist; only the accelerometer's without a gyroscope). Each
+//! (the span where both streams exist; only the accelerometer's without a gyroscope; a stream
+//! reaching more than 1 s beyond that span is warned about, since its excess is dropped). Each
 //! stream is interpolated linearly between the two raw samples around `t_k`; there is no
 //! anti-alias filter (PDR low-passes far below the Nyquist rate of the output). A recording
 //! already on the grid is returned unchanged.
@@ -34,6 +35,9 @@ const MAX_GRID_PER_RAW_SAMPLE: usize = 1_000;
 /// Tolerance, in output periods, for the last grid time to reach the end of the span despite
 /// rounding.
 const GRID_END_TOLERANCE: f64 = 1e-6;
+/// A stream that starts or ends this much (seconds) beyond the span both streams share has that
+/// part dropped with a warning (a gyroscope file cut short, or two streams from different takes).
+const UNSHARED_SPAN_WARN_S: f64 = 1.0;
 
 /// Resampling parameters (TOML table, every field optional).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -131,6 +135,21 @@ pub fn resample(raw: &RawImu, config: &ResampleConfig) -> Result<ImuRecording> {
         ));
     }
     let n = (periods + GRID_END_TOLERANCE).floor() as usize + 1;
+    if let Some(g) = gyro {
+        let dropped = |s: &[RawSample]| (t0 - first(s)) + (last(s) - t_end);
+        let (lost_acc, lost_gyro) = (dropped(acc), dropped(g));
+        if lost_acc.max(lost_gyro) > UNSHARED_SPAN_WARN_S {
+            let span = |s: &[RawSample]| format!("{:.3}..{:.3} s", first(s), last(s));
+            tracing::warn!(
+                path = %source.display(),
+                "the accelerometer ({}) and gyroscope ({}) streams share only {t0:.3}..{t_end:.3} \
+                 s: {lost_acc:.1} s of accelerometer and {lost_gyro:.1} s of gyroscope data \
+                 outside it are dropped",
+                span(acc),
+                span(g)
+            );
+        }
+    }
 
     let mut gaps = find_gaps(acc, config, t0, t_end);
     if let Some(g) = gyro {

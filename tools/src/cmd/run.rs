@@ -273,7 +273,8 @@ pub fn run_pdr_with_progress(config: &PdrConfig, recording: &ImuRecording) -> Re
 
 /// One line: steps, distance, duration, source and output.
 fn summary(recording: &ImuRecording, steps: &[Step], out: &Path) -> String {
-    let distance: f64 = steps.iter().map(|s| s.step_length).sum();
+    // `+ 0.0`: without steps the `f64` sum is -0.0, printed as `-0.0 m`.
+    let distance = steps.iter().map(|s| s.step_length).sum::<f64>() + 0.0;
     let duration = match (recording.samples.first(), recording.samples.last()) {
         (Some(a), Some(b)) => b.t - a.t,
         _ => 0.0,
