@@ -144,6 +144,20 @@ fn pdr_position_at(steps: &[Step], t: f64) -> Option<[f64; 2]> {
     Some([a.x + u * (b.x - a.x), a.y + u * (b.y - a.y)])
 }
 
+/// The time spans of markers and steps, for errors about markers outside the PDR span (a marker
+/// file on another clock).
+fn spans_note(steps: &[Step], markers: &[[f64; 3]]) -> String {
+    let span = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(a), Some(b)) => format!("{a:.1}..{b:.1} s"),
+        _ => "none".to_owned(),
+    };
+    format!(
+        "markers at {}, steps at {}",
+        span(markers.first().map(|m| m[0]), markers.last().map(|m| m[0])),
+        span(steps.first().map(|s| s.t), steps.last().map(|s| s.t))
+    )
+}
+
 /// Fits K so that PDR has the size of the marked path: `K = k_used * s` with `s` the scale of
 /// the 2-D similarity (Umeyama, [`crate::geometry::umeyama`]) between the PDR positions at the
 /// marker times and the markers (`[t, x, y]`), trimmed robustly (markers whose residual exceeds
@@ -176,7 +190,8 @@ pub fn calibrate_k_similarity(
     let n = src.len();
     if n < 3 {
         return Err(Error::Config(format!(
-            "calibration: {n} markers inside the PDR span, at least 3 are needed"
+            "calibration: {n} markers inside the PDR span, at least 3 are needed ({})",
+            spans_note(steps, markers)
         )));
     }
     let mut keep = vec![true; n];
@@ -286,8 +301,9 @@ pub fn calibrate_k_local(steps: &[Step], k_used: f64, markers: &[[f64; 3]]) -> R
     if pairs.len() < 3 {
         return Err(Error::Config(format!(
             "calibration: {} pairs of consecutive markers inside the PDR span have chords of at \
-             least {LOCAL_MIN_CHORD_M} m, at least 3 are needed",
-            pairs.len()
+             least {LOCAL_MIN_CHORD_M} m, at least 3 are needed ({})",
+            pairs.len(),
+            spans_note(steps, markers)
         )));
     }
     let scales: Vec<f64> = pairs.iter().map(|(m, p)| m / p).collect();
@@ -460,5 +476,24 @@ mod tests {
         assert!((global.scale - 1.0 / 0.9).abs() > 0.01, "{global:?}");
         assert!(calibrate_k_local(&steps, 0.45, &markers[..3]).is_err());
         assert!(calibrate_k_local(&steps, 0.0, &markers).is_err());
+    }
+
+    /// Markers on another clock (all after the walk): both fits say where each lies in time.
+    #[test]
+    fn markers_outside_the_walk_name_both_time_spans() {
+        let steps: Vec<Step> = (0..20).map(|i| step(i as f64, 0.7)).collect();
+        let markers: Vec<[f64; 3]> = (0..5)
+            .map(|k| [1000.0 + 10.0 * k as f64, 0.0, 0.0])
+            .collect();
+        for e in [
+            calibrate_k_local(&steps, 0.45, &markers).unwrap_err(),
+            calibrate_k_similarity(&steps, 0.45, &markers).unwrap_err(),
+        ] {
+            let e = e.to_string();
+            assert!(
+                e.contains("markers at 1000.0..1040.0 s, steps at 0.0..19.0 s"),
+                "{e}"
+            );
+        }
     }
 }
