@@ -86,6 +86,17 @@ impl Error {
         }
     }
 
+    /// The file the error is about, for the variants that name one.
+    pub fn path(&self) -> Option<&std::path::Path> {
+        match self {
+            Error::Io { path, .. }
+            | Error::Parse { path, .. }
+            | Error::Invalid { path, .. }
+            | Error::Model { path, .. } => Some(path),
+            Error::Config(_) | Error::OpenCv(_) => None,
+        }
+    }
+
     /// Shorthand for [`Error::Io`].
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io {

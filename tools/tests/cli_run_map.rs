@@ -161,6 +161,71 @@ fn tiny_end_to_end_fused_rmse_bound() {
     eprintln!("replay of the observations: {again:.4} m vs live {ours:.4} m");
     assert!((again - ours).abs() < 0.02, "replay {again} vs live {ours}");
 
+    // Photos the camera left truncated (every 10th): the live run skips them, warns and counts
+    // them, and goes on with the rest.
+    let cut = dir.path().join("cut");
+    std::fs::create_dir_all(cut.join("images")).expect("mkdir");
+    for f in ["images.csv", "camera.json"] {
+        std::fs::copy(sc.join("query").join(f), cut.join(f)).expect("copy");
+    }
+    let mut cut_names = Vec::new();
+    for (i, e) in std::fs::read_dir(sc.join("query/images"))
+        .expect("ls")
+        .enumerate()
+    {
+        let src = e.expect("entry").path();
+        let dst = cut.join("images").join(src.file_name().expect("name"));
+        let bytes = std::fs::read(&src).expect("read");
+        if i % 10 == 0 {
+            std::fs::write(&dst, &bytes[..bytes.len() / 2]).expect("write");
+            cut_names.push(
+                dst.file_name()
+                    .expect("name")
+                    .to_string_lossy()
+                    .into_owned(),
+            );
+        } else {
+            std::fs::write(&dst, &bytes).expect("write");
+        }
+    }
+    let cut_summary = dir.path().join("cut_summary.json");
+    let o = run(&[
+        "run",
+        "--imu",
+        p(&sc.join("query/imu.csv")),
+        "--map",
+        p(&map),
+        "--images",
+        p(&cut.join("images.csv")),
+        "--out",
+        p(&dir.path().join("cut.csv")),
+        "--summary-json",
+        p(&cut_summary),
+    ]);
+    ok(&o, "run --map with truncated photos");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cut_summary).expect("summary"))
+            .expect("json");
+    let (jobs, unreadable, cut_localized) = (
+        s["live"]["jobs"].as_u64().expect("jobs"),
+        s["live"]["unreadable"].as_u64().expect("unreadable"),
+        s["live"]["localized"].as_u64().expect("localized"),
+    );
+    assert!(unreadable >= 1, "{stderr}");
+    assert!(unreadable + cut_localized <= jobs, "{s}");
+    assert!(cut_localized >= 20, "only {cut_localized} photos localized");
+    assert!(
+        stderr.contains(&format!("{unreadable} unreadable")),
+        "{stderr}"
+    );
+    let skipped = stderr.matches("photo skipped").count() as u64;
+    assert_eq!(skipped, unreadable, "{stderr}");
+    assert!(
+        cut_names.iter().any(|n| stderr.contains(n.as_str())),
+        "{stderr}"
+    );
+
     // The learned matcher on the same map: LighterGlue localizes every 8th photo as well.
     if lighterglue::default_model_path().is_file() {
         let poses = dir.path().join("lg/poses.txt");

@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::localizer::{CameraPose, LocalizeJob, PhotoLocalizer, PriorHint};
+use super::localizer::{CameraPose, LocalizeAnswer, LocalizeJob, PhotoLocalizer, PriorHint};
 use super::photos::{Photo, PhotoStream};
 use super::pool::{JobResult, WorkerPool};
 use super::prior::{LiveEstimate, PriorConfig, SharedEstimate};
@@ -137,6 +137,9 @@ pub struct LiveStats {
     pub jobs: usize,
     /// Photos localized (a pose came back).
     pub localized: usize,
+    /// Photos sent but unreadable (missing, truncated or not an image): skipped with a warning,
+    /// as a photo without a pose.
+    pub unreadable: usize,
     /// Worker threads.
     pub workers: usize,
     /// Relocalization processing time per photo, ms.
@@ -220,6 +223,7 @@ pub fn run_live<L: PhotoLocalizer + 'static>(
         fusion,
         records: Vec::new(),
         jobs_submitted: 0,
+        unreadable: 0,
         fusion_stopped: false,
     };
     let photos_total = photos.len();
@@ -262,6 +266,7 @@ pub fn run_live<L: PhotoLocalizer + 'static>(
         mut seq,
         fusion,
         mut records,
+        unreadable,
         ..
     } = run;
     let mut fusion_send = |e: Event| fusion.send(e);
@@ -280,6 +285,7 @@ pub fn run_live<L: PhotoLocalizer + 'static>(
         photos: photos_total,
         jobs: records.len(),
         localized: records.iter().filter(|r| r.pose.is_some()).count(),
+        unreadable,
         workers,
         latency_ms: Percentiles::of(&latencies),
         queued_ms: Percentiles::of(&queued),
@@ -305,6 +311,7 @@ struct Run {
     fusion: super::prior::EstimatingFusion,
     records: Vec<JobRecord>,
     jobs_submitted: usize,
+    unreadable: usize,
     fusion_stopped: bool,
 }
 
@@ -345,9 +352,22 @@ impl Run {
     }
 
     fn on_result(&mut self, r: JobResult) -> Result<()> {
-        let answer = r.answer.map_err(|e| {
-            Error::invalid(&r.job.photo.path, format!("relocalization failed: {e}"))
-        })?;
+        let answer = match r.answer {
+            Ok(answer) => answer,
+            // An error about the photo file itself (a frame the camera left truncated): the
+            // walk goes on without this fix. Any other error (the networks, the map) stops it.
+            Err(e) if e.path() == Some(r.job.photo.path.as_path()) => {
+                tracing::warn!("photo skipped (no fix from it): {e}");
+                self.unreadable += 1;
+                LocalizeAnswer::default()
+            }
+            Err(e) => {
+                return Err(Error::invalid(
+                    &r.job.photo.path,
+                    format!("relocalization failed: {e}"),
+                ))
+            }
+        };
         // Raw here; `fix` of the record is set as released once every step is known.
         let fix = answer.pose.map(|p| p.to_fix(r.job.photo.t));
         self.seq.on_result(r.job.step, fix);

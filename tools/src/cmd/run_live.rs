@@ -370,13 +370,14 @@ pub fn run_map(
         .or(output.fusion.methods.first());
     eprintln!(
         "run --map: {} steps, {} photos in the stream, {} sent (one per step within {} s), {} \
-         localized; fixes: {} rejected by the inlier gate (inliers <= {}), {} attached, {} \
-         dropped",
+         localized, {} unreadable; fixes: {} rejected by the inlier gate (inliers <= {}), {} \
+         attached, {} dropped",
         s.steps,
         s.photos,
         s.jobs,
         live.photo_tolerance_s,
         s.localized,
+        s.unreadable,
         c.unreliable,
         fusion.min_inliers,
         c.attached,
