@@ -45,6 +45,37 @@ fn missing_map_and_bad_results_are_clear_errors() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
     assert!(err.contains("r.txt:1") && err.contains("tz"), "{err}");
+
+    // --prior-radius: refused without --prior, and when not a positive distance (before the
+    // map is opened).
+    for (extra, needle) in [
+        (&["--prior-radius", "3"][..], "--prior <PRIOR>"),
+        (
+            &["--prior", "x.tum", "--prior-radius", "-1"],
+            "--prior-radius must be a positive",
+        ),
+        (
+            &["--prior", "x.tum", "--prior-radius", "nan"],
+            "--prior-radius must be a positive",
+        ),
+    ] {
+        let o = bin()
+            .args(["localize", "--map"])
+            .arg(dir.path().join("nope.db"))
+            .arg("--images")
+            .arg(dir.path().join("imgs"))
+            .arg("--out")
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(needle),
+            "{extra:?}: {err}"
+        );
+        assert!(!out.exists());
+    }
 }
 
 #[test]

@@ -57,7 +57,12 @@ pub struct Args {
     #[arg(long)]
     prior: Option<PathBuf>,
     /// Radius of the prior, metres.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(
+        long,
+        default_value_t = 5.0,
+        requires = "prior",
+        allow_hyphen_values = true
+    )]
     prior_radius: f64,
     /// Database images retrieved per query.
     #[arg(long, default_value_t = 10)]
@@ -131,6 +136,12 @@ fn log_path(out: &Path) -> PathBuf {
 pub fn execute(args: Args) -> anyhow::Result<()> {
     if args.every == 0 || args.threads == 0 {
         bail!("--every and --threads must be at least 1");
+    }
+    if !(args.prior_radius > 0.0 && args.prior_radius.is_finite()) {
+        bail!(
+            "--prior-radius must be a positive distance in metres, got {}",
+            args.prior_radius
+        );
     }
     if !(args.ambiguity_distance >= 0.0 && args.ambiguity_distance.is_finite()) {
         bail!("--ambiguity-distance must be 0 (off) or a positive distance in metres");
