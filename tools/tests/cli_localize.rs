@@ -16,23 +16,6 @@ fn missing_map_and_bad_results_are_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("poses.txt");
     std::fs::create_dir(dir.path().join("imgs")).unwrap();
-    let o = bin()
-        .args(["localize", "--map"])
-        .arg(dir.path().join("nope.db"))
-        .arg("--images")
-        .arg(dir.path().join("imgs"))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success());
-    assert!(
-        err.contains("nope.db") && !err.contains("panicked"),
-        "{err}"
-    );
-    assert!(!out.exists());
-
     let res = dir.path().join("r.txt");
     std::fs::write(&res, "a.png 1 0 0 0 1 2 x\n").unwrap();
     let o = bin()
@@ -46,10 +29,11 @@ fn missing_map_and_bad_results_are_clear_errors() {
     assert!(!o.status.success());
     assert!(err.contains("r.txt:1") && err.contains("tz"), "{err}");
 
-    // --prior-radius: refused without --prior, and when not a positive distance (before the
-    // map is opened).
+    // A missing map; --prior-radius refused without --prior, and when not a positive distance
+    // (before the map is opened).
     for (extra, needle) in [
-        (&["--prior-radius", "3"][..], "--prior <PRIOR>"),
+        (&[][..], "nope.db"),
+        (&["--prior-radius", "3"], "--prior <PRIOR>"),
         (
             &["--prior", "x.tum", "--prior-radius", "-1"],
             "--prior-radius must be a positive",
@@ -71,7 +55,7 @@ fn missing_map_and_bad_results_are_clear_errors() {
             .unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(
-            !o.status.success() && err.contains(needle),
+            !o.status.success() && err.contains(needle) && !err.contains("panicked"),
             "{extra:?}: {err}"
         );
         assert!(!out.exists());

@@ -34,6 +34,24 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// `run --imu imu --out out`, which must succeed; its stderr.
+fn run_ok_stderr(imu: &Path, out: &Path) -> String {
+    let output = reloc_pdr(&["run", "--imu", s(imu), "--out", s(out)]);
+    ok(&output);
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+/// Writes 20 s of a flat walk at `RATE`, one `line(i, t, a_z)` per sample.
+fn write_walk_lines(path: &Path, line: impl Fn(usize, f64, f64) -> String) {
+    let text: String = (0..(20.0 * RATE) as usize)
+        .map(|i| {
+            let t = i as f64 / RATE;
+            line(i, t, 9.81 + 2.5 * (TAU * CADENCE * t).sin())
+        })
+        .collect();
+    std::fs::write(path, text).unwrap();
+}
+
 /// A phone held flat walking straight: vertical specific force g + 2.5 sin(2π f t), no rotation.
 fn write_synthetic_walk(path: &Path) {
     let n = (SECONDS * RATE) as usize;
@@ -241,20 +259,14 @@ fn recording_without_gyro_warns_and_keeps_heading_zero() {
     // steps_hw`, 100 Hz, accelerometer only.
     let dir = tempfile::tempdir().unwrap();
     let imu = dir.path().join("oxford.csv");
-    let mut text = String::new();
-    for i in 0..(20.0 * RATE) as usize {
-        let t = i as f64 / RATE;
-        let az = 9.81 + 2.5 * (TAU * CADENCE * t).sin();
-        text += &format!(
+    write_walk_lines(&imu, |i, _, az| {
+        format!(
             "{},0.1,0.2,{az},0,0,0\n",
             1_000_000_000_000u64 + i as u64 * 10_000_000
-        );
-    }
-    std::fs::write(&imu, text).unwrap();
+        )
+    });
     let out = dir.path().join("traj.csv");
-    let output = reloc_pdr(&["run", "--imu", s(&imu), "--out", s(&out)]);
-    ok(&output);
-    let stderr = String::from_utf8_lossy(&output.stderr);
+    let stderr = run_ok_stderr(&imu, &out);
     assert!(
         stderr.contains("no gyroscope") && stderr.contains("heading"),
         "{stderr}"
@@ -270,20 +282,16 @@ fn gyroscope_cut_short_warns_what_is_dropped() {
     // (too short for a step).
     let dir = tempfile::tempdir().unwrap();
     let imu = dir.path().join("log.txt");
-    let mut text = String::new();
-    for i in 0..(20.0 * RATE) as usize {
-        let t = i as f64 / RATE;
-        let az = 9.81 + 2.5 * (TAU * CADENCE * t).sin();
-        text += &format!("ACCE;{t};{t};0.1;0.2;{az};3\n");
-        if t < 0.3 {
-            text += &format!("GYRO;{t};{t};0;0;0;3\n");
-        }
-    }
-    std::fs::write(&imu, text).unwrap();
+    write_walk_lines(&imu, |_, t, az| {
+        let gyro = if t < 0.3 {
+            format!("GYRO;{t};{t};0;0;0;3\n")
+        } else {
+            String::new()
+        };
+        format!("ACCE;{t};{t};0.1;0.2;{az};3\n{gyro}")
+    });
     let out = dir.path().join("traj.csv");
-    let output = reloc_pdr(&["run", "--imu", s(&imu), "--out", s(&out)]);
-    ok(&output);
-    let stderr = String::from_utf8_lossy(&output.stderr);
+    let stderr = run_ok_stderr(&imu, &out);
     assert!(
         stderr.contains("share only 0.000..0.290 s") && stderr.contains("19.7 s of accelerometer"),
         "{stderr}"
@@ -292,7 +300,5 @@ fn gyroscope_cut_short_warns_what_is_dropped() {
     // A complete recording has no such warning.
     let full = dir.path().join("walk.csv");
     write_synthetic_walk(&full);
-    let output = reloc_pdr(&["run", "--imu", s(&full), "--out", s(&out)]);
-    ok(&output);
-    assert!(!String::from_utf8_lossy(&output.stderr).contains("share only"));
+    assert!(!run_ok_stderr(&full, &out).contains("share only"));
 }

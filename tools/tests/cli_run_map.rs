@@ -32,6 +32,26 @@ fn p(path: &Path) -> &str {
     path.to_str().expect("utf8 path")
 }
 
+/// `run --map` on a query folder (`imu.csv`, `images.csv`) with a summary JSON, plus `extra`.
+fn run_map(query: &Path, map: &Path, out: &Path, summary: &Path, extra: &[&str]) -> Output {
+    let (imu, images) = (query.join("imu.csv"), query.join("images.csv"));
+    let mut argv = vec![
+        "run",
+        "--imu",
+        p(&imu),
+        "--map",
+        p(map),
+        "--images",
+        p(&images),
+        "--out",
+        p(out),
+        "--summary-json",
+        p(summary),
+    ];
+    argv.extend_from_slice(extra);
+    run(&argv)
+}
+
 fn model() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../.deps/models/xfeat.onnx")
 }
@@ -87,25 +107,20 @@ fn tiny_end_to_end_fused_rmse_bound() {
     let out = dir.path().join("run");
     let obs = dir.path().join("obs.csv");
     let summary = dir.path().join("summary.json");
-    let o = run(&[
-        "run",
-        "--imu",
-        p(&sc.join("query/imu.csv")),
-        "--map",
-        p(&map),
-        "--images",
-        p(&sc.join("query/images.csv")),
-        "--method",
-        "all",
-        "--out",
-        p(&out),
-        "--observations-out",
-        p(&obs),
-        "--summary-json",
-        p(&summary),
-        "--threads",
-        "2",
-    ]);
+    let o = run_map(
+        &sc.join("query"),
+        &map,
+        &out,
+        &summary,
+        &[
+            "--method",
+            "all",
+            "--observations-out",
+            p(&obs),
+            "--threads",
+            "2",
+        ],
+    );
     ok(&o, "run --map");
     let stderr = String::from_utf8_lossy(&o.stderr);
     eprintln!("{stderr}");
@@ -165,7 +180,7 @@ fn tiny_end_to_end_fused_rmse_bound() {
     // them, and goes on with the rest.
     let cut = dir.path().join("cut");
     std::fs::create_dir_all(cut.join("images")).expect("mkdir");
-    for f in ["images.csv", "camera.json"] {
+    for f in ["images.csv", "camera.json", "imu.csv"] {
         std::fs::copy(sc.join("query").join(f), cut.join(f)).expect("copy");
     }
     let mut cut_names = Vec::new();
@@ -189,19 +204,7 @@ fn tiny_end_to_end_fused_rmse_bound() {
         }
     }
     let cut_summary = dir.path().join("cut_summary.json");
-    let o = run(&[
-        "run",
-        "--imu",
-        p(&sc.join("query/imu.csv")),
-        "--map",
-        p(&map),
-        "--images",
-        p(&cut.join("images.csv")),
-        "--out",
-        p(&dir.path().join("cut.csv")),
-        "--summary-json",
-        p(&cut_summary),
-    ]);
+    let o = run_map(&cut, &map, &dir.path().join("cut.csv"), &cut_summary, &[]);
     ok(&o, "run --map with truncated photos");
     let stderr = String::from_utf8_lossy(&o.stderr);
     let s: serde_json::Value =
