@@ -229,6 +229,23 @@ fn tiny_end_to_end_fused_rmse_bound() {
         "{stderr}"
     );
 
+    // No photo near any step (a zero tolerance): the error says what the photos gave.
+    let none = dir.path().join("none.csv");
+    let o = run_map(
+        &sc.join("query"),
+        &map,
+        &none,
+        &dir.path().join("none.json"),
+        &["--photo-tolerance", "0"],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("no reliable fix") && err.contains("(0 of ") && err.contains("0 localized"),
+        "{err}"
+    );
+    assert!(!none.exists());
+
     // The learned matcher on the same map: LighterGlue localizes every 8th photo as well.
     if lighterglue::default_model_path().is_file() {
         let poses = dir.path().join("lg/poses.txt");

@@ -271,7 +271,20 @@ pub fn run_live<L: PhotoLocalizer + 'static>(
     } = run;
     let mut fusion_send = |e: Event| fusion.send(e);
     seq.finish(&mut fusion_send);
-    let output = fusion.finish()?;
+    let output = fusion.finish().map_err(|e| match e {
+        // "No reliable fix" and the like: say what the photos gave, so a clock offset (no photo
+        // near a step) or a map of another place (none localized) shows.
+        Error::Invalid { path, message } => Error::invalid(
+            path,
+            format!(
+                "{message} ({} of {photos_total} photos sent, {} localized, {unreadable} \
+                 unreadable)",
+                records.len(),
+                records.iter().filter(|r| r.pose.is_some()).count()
+            ),
+        ),
+        other => other,
+    })?;
     records.sort_by_key(|r| (r.step, r.photo.index));
     for r in &mut records {
         r.fix = r.fix.map(|f| seq.released_fix(r.step, f));
