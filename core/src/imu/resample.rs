@@ -102,12 +102,12 @@ pub fn resample(raw: &RawImu, config: &ResampleConfig) -> Result<ImuRecording> {
     let gyro = raw.gyro.as_deref();
     let first = |s: &[RawSample]| s.first().map_or(f64::NAN, |r| r.t);
     let last = |s: &[RawSample]| s.last().map_or(f64::NAN, |r| r.t);
+    let span = |s: &[RawSample]| format!("{:.3}..{:.3} s", first(s), last(s));
     let t0 = gyro.map_or(first(acc), |g| first(acc).max(first(g)));
     let t_end = gyro.map_or(last(acc), |g| last(acc).min(last(g)));
     let rate = config.rate_hz;
     let periods = (t_end - t0) * rate;
     if periods.is_nan() || periods < 1.0 {
-        let span = |s: &[RawSample]| format!("{:.3}..{:.3} s", first(s), last(s));
         let message = match gyro {
             Some(g) => format!(
                 "the accelerometer ({}) and gyroscope ({}) streams overlap for less than one \
@@ -139,7 +139,6 @@ pub fn resample(raw: &RawImu, config: &ResampleConfig) -> Result<ImuRecording> {
         let dropped = |s: &[RawSample]| (t0 - first(s)) + (last(s) - t_end);
         let (lost_acc, lost_gyro) = (dropped(acc), dropped(g));
         if lost_acc.max(lost_gyro) > UNSHARED_SPAN_WARN_S {
-            let span = |s: &[RawSample]| format!("{:.3}..{:.3} s", first(s), last(s));
             tracing::warn!(
                 path = %source.display(),
                 "the accelerometer ({}) and gyroscope ({}) streams share only {t0:.3}..{t_end:.3} \

@@ -271,16 +271,16 @@ pub fn run_live<L: PhotoLocalizer + 'static>(
     } = run;
     let mut fusion_send = |e: Event| fusion.send(e);
     seq.finish(&mut fusion_send);
+    let localized = records.iter().filter(|r| r.pose.is_some()).count();
     let output = fusion.finish().map_err(|e| match e {
         // "No reliable fix" and the like: say what the photos gave, so a clock offset (no photo
         // near a step) or a map of another place (none localized) shows.
         Error::Invalid { path, message } => Error::invalid(
             path,
             format!(
-                "{message} ({} of {photos_total} photos sent, {} localized, {unreadable} \
-                 unreadable)",
-                records.len(),
-                records.iter().filter(|r| r.pose.is_some()).count()
+                "{message} ({} of {photos_total} photos sent, {localized} localized, \
+                 {unreadable} unreadable)",
+                records.len()
             ),
         ),
         other => other,
@@ -297,7 +297,7 @@ pub fn run_live<L: PhotoLocalizer + 'static>(
         steps: seq.steps().len(),
         photos: photos_total,
         jobs: records.len(),
-        localized: records.iter().filter(|r| r.pose.is_some()).count(),
+        localized,
         unreadable,
         workers,
         latency_ms: Percentiles::of(&latencies),
