@@ -18,8 +18,7 @@ fn assert_refused(out: &Output, needle: &str, report: &Path) {
     assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
     assert!(stderr.contains(needle), "`{needle}` not in: {stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
-    assert!(!report.join("README.md").exists());
-    assert!(!report.join("metrics.json").exists());
+    assert!(!report.exists(), "the report folder was created");
 }
 
 #[test]
@@ -37,14 +36,6 @@ fn a_scenario_dir_that_is_no_finished_scenario_is_refused() {
         report.to_str().unwrap(),
     ]);
     assert_refused(&out, "not a finished `tiny` scenario", &report);
-}
-
-#[test]
-fn zero_threads_are_refused() {
-    let dir = tempfile::tempdir().unwrap();
-    let report = dir.path().join("report");
-    let out = demo(&["--threads", "0", "--out", report.to_str().unwrap()]);
-    assert_refused(&out, "--threads must be at least 1", &report);
 }
 
 #[test]

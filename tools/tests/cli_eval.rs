@@ -135,32 +135,6 @@ fn mismatched_label_count_is_an_error() {
     assert!(out_files(&out).is_empty());
 }
 
-/// Runs `eval` on the markers and `pdr.csv` with `extra` arguments; it must exit 1 and write
-/// nothing. Returns its stderr.
-fn error_with(extra: &[&str]) -> String {
-    let f = Files::new();
-    let out = f.path("out");
-    let mut args: Vec<PathBuf> = vec![
-        "--reference".into(),
-        f.path("markers.csv"),
-        "--estimate".into(),
-        f.path("pdr.csv"),
-    ];
-    args.extend(extra.iter().map(PathBuf::from));
-    args.extend(["--out".into(), out.clone()]);
-    let refs: Vec<&Path> = args.iter().map(PathBuf::as_path).collect();
-    let o = run(&refs);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(out_files(&out).is_empty());
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-#[test]
-fn negative_standstill_is_an_error() {
-    let err = error_with(&["--standstill", "-1"]);
-    assert!(err.contains("standstill_s = -1 must be >= 0"), "{err}");
-}
-
 #[test]
 fn missing_estimate_names_the_file() {
     let f = Files::new();

@@ -29,19 +29,10 @@ fn missing_map_and_bad_results_are_clear_errors() {
     assert!(!o.status.success());
     assert!(err.contains("r.txt:1") && err.contains("tz"), "{err}");
 
-    // A missing map; --prior-radius refused without --prior, and when not a positive distance
-    // (before the map is opened).
+    // A missing map; --prior-radius refused without --prior (its values: cli_flags).
     for (extra, needle) in [
         (&[][..], "nope.db"),
         (&["--prior-radius", "3"], "--prior <PRIOR>"),
-        (
-            &["--prior", "x.tum", "--prior-radius", "-1"],
-            "--prior-radius must be a positive",
-        ),
-        (
-            &["--prior", "x.tum", "--prior-radius", "nan"],
-            "--prior-radius must be a positive",
-        ),
     ] {
         let o = bin()
             .args(["localize", "--map"])

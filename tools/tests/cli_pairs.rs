@@ -122,9 +122,8 @@ fn bad_input_is_a_clear_error_without_output() {
     scene(&broken);
     std::fs::write(broken.join("img_3.png"), b"not a png").expect("write");
     let grey_model = xfeat.to_str().expect("utf8");
-    let cases: [(&Path, &str, &[&str], &str); 5] = [
+    let cases: [(&Path, &str, &[&str], &str); 4] = [
         (&empty, "5", &[], "no images"),
-        (&broken, "0", &[], "--top must be at least 1"),
         (&broken, "5", &[], "img_3.png"),
         (&broken, "5", &["--model", "netvlad.onnx"], "netvlad.onnx"),
         (&broken, "5", &["--model", grey_model], "[1, 3, H, W]"),

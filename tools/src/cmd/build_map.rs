@@ -7,6 +7,7 @@ use std::sync::Mutex;
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 
+use super::flag_values;
 use reloc_pdr_core::features::runtime::intra_threads_per_worker;
 use reloc_pdr_core::features::{ExtractorConfig, FeatureKind, MatchConfig};
 use reloc_pdr_core::relocalization::read_query_list;
@@ -38,7 +39,7 @@ pub struct Args {
     #[arg(long, conflicts_with = "tag_size")]
     tags: Option<PathBuf>,
     /// AprilTag edge (black square), metres: metric scale and z up from the tags.
-    #[arg(long)]
+    #[arg(long, value_parser = flag_values::positive, allow_negative_numbers = true)]
     tag_size: Option<f64>,
     /// AprilTag family.
     #[arg(long, default_value = "tag36h11")]
@@ -66,13 +67,23 @@ pub struct Args {
     #[arg(long)]
     f16: bool,
     /// Parallel feature extractors (default: rayon's thread count, i.e. the cores).
-    #[arg(long)]
+    #[arg(long, value_parser = flag_values::at_least_one, allow_negative_numbers = true)]
     workers: Option<usize>,
     /// Keypoints kept per image (the matching cost grows with its square).
-    #[arg(long, default_value_t = DEFAULT_MAX_KEYPOINTS)]
+    #[arg(
+        long,
+        value_parser = flag_values::at_least_one,
+        allow_negative_numbers = true,
+        default_value_t = DEFAULT_MAX_KEYPOINTS
+    )]
     max_keypoints: usize,
     /// Partners matched per database image (the most covisible, or the nearest).
-    #[arg(long, default_value_t = DEFAULT_PAIRS_PER_IMAGE)]
+    #[arg(
+        long,
+        value_parser = flag_values::at_least_one,
+        allow_negative_numbers = true,
+        default_value_t = DEFAULT_PAIRS_PER_IMAGE
+    )]
     pairs_per_image: usize,
     /// Leave these model images out of the map (hold-out evaluation): a list as `localize
     /// --images` reads it (hloc `queries.txt`: one name per line as in the model, or `name
@@ -151,9 +162,6 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         (None, false) => Work::Merge(args.merge.clone()),
         (None, true) => Work::OneShot,
     };
-    if args.max_keypoints == 0 || args.pairs_per_image == 0 {
-        bail!("--max-keypoints and --pairs-per-image must be at least 1");
-    }
     config.pairs.per_image = args.pairs_per_image;
     if let Some(list) = &args.exclude_images {
         config.exclude_images = read_query_list(list, None)?

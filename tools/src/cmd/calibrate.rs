@@ -25,6 +25,7 @@ use reloc_pdr_core::pdr::{
 use reloc_pdr_core::Error;
 use reloc_pdr_eval::reference::{load_reference, Reference, ReferenceFormat};
 
+use super::flag_values;
 use super::run::{
     check_input_exists, check_outputs, load_config, load_recording, run_pdr_with_progress,
     DEFAULT_RATE_HZ,
@@ -40,7 +41,13 @@ pub struct Args {
     #[arg(long, value_name = "F")]
     pub imu_format: Option<ImuFormat>,
     /// Rate the IMU is resampled to, Hz.
-    #[arg(long, value_name = "HZ", default_value_t = DEFAULT_RATE_HZ)]
+    #[arg(
+        long,
+        value_parser = flag_values::positive,
+        allow_negative_numbers = true,
+        value_name = "HZ",
+        default_value_t = DEFAULT_RATE_HZ
+    )]
     pub rate: f64,
     /// Known path: a humolire folder (`keypoints.json` + `references.txt`) or a marker CSV
     /// `t,x,y[,id]`.

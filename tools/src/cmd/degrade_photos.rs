@@ -4,6 +4,7 @@
 
 use std::path::PathBuf;
 
+use super::flag_values;
 use reloc_pdr_eval::photo_degradation::{degrade_photos, DegradationConfig};
 
 /// Arguments of `reloc-pdr degrade-photos`.
@@ -20,19 +21,44 @@ pub struct Args {
     #[arg(long)]
     out: PathBuf,
     /// Fraction of the photos replaced by a photo taken elsewhere on the walk.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(
+        long,
+        value_parser = flag_values::fraction,
+        allow_negative_numbers = true,
+        default_value_t = 0.0
+    )]
     replace: f64,
     /// Fraction of the photos blacked out, drawn from those not replaced.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(
+        long,
+        value_parser = flag_values::fraction,
+        allow_negative_numbers = true,
+        default_value_t = 0.0
+    )]
     black: f64,
     /// Black out every photo from this walked distance (metres from the start) on...
-    #[arg(long, requires = "blackout_length")]
+    #[arg(
+        long,
+        value_parser = flag_values::non_negative,
+        allow_negative_numbers = true,
+        requires = "blackout_length"
+    )]
     blackout_start: Option<f64>,
     /// ...over this many metres.
-    #[arg(long, requires = "blackout_start")]
+    #[arg(
+        long,
+        value_parser = flag_values::positive,
+        allow_negative_numbers = true,
+        requires = "blackout_start"
+    )]
     blackout_length: Option<f64>,
     /// A replacement photo is at least this far from the one it replaces (metres).
-    #[arg(long, default_value_t = 20.0)]
+    #[arg(
+        long,
+        value_parser = flag_values::non_negative,
+        allow_negative_numbers = true,
+        default_value_t = 20.0
+    )]
     min_distance: f64,
     /// Seed of the choice.
     #[arg(long, default_value_t = 1)]

@@ -11,6 +11,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use super::flag_values;
 use anyhow::{bail, Context, Result};
 use clap::{Args as ClapArgs, FromArgMatches};
 use serde_json::{json, Value};
@@ -55,7 +56,12 @@ pub struct Args {
     #[arg(long)]
     pub out: PathBuf,
     /// Relocalization worker threads.
-    #[arg(long, default_value_t = 2)]
+    #[arg(
+        long,
+        value_parser = flag_values::at_least_one,
+        allow_negative_numbers = true,
+        default_value_t = 2
+    )]
     pub threads: usize,
     /// Relocalize without the position prior (the paper's retrieval over the whole map). By
     /// default each photo goes with the fused estimate as a prior (`run --map --prior`): fewer
@@ -123,9 +129,7 @@ impl Timer {
 
 /// Runs the subcommand.
 pub fn execute(args: Args) -> Result<()> {
-    if args.threads == 0 {
-        bail!("--threads must be at least 1");
-    }
+    check_given_inputs(&args)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let scenarios = if args.all_scenarios {
@@ -165,6 +169,27 @@ pub fn execute(args: Args) -> Result<()> {
     Ok(())
 }
 
+/// Fails, before the report folder is created, when --scenario-dir is not a finished scenario
+/// of --scenario and --seed, or --map is no file.
+fn check_given_inputs(args: &Args) -> Result<()> {
+    if let Some(d) = &args.scenario_dir {
+        if !scenario_done(d, args.scenario.name(), args.seed) {
+            bail!(
+                "--scenario-dir {}: not a finished `{}` scenario of seed {}",
+                d.display(),
+                args.scenario.name(),
+                args.seed
+            );
+        }
+    }
+    if let Some(m) = &args.map {
+        if !m.is_file() {
+            bail!("--map {}: no such file", m.display());
+        }
+    }
+    Ok(())
+}
+
 fn write_text(path: &Path, text: &str) -> Result<()> {
     reloc_pdr_core::io::write_atomic(path, |w| {
         use std::io::Write;
@@ -189,21 +214,6 @@ fn scenario_done(dir: &Path, name: &str, seed: u64) -> bool {
 fn run_one(args: &Args, sc: DemoScenario, dir: &Path) -> Result<(String, Value)> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let given_scenario = args.scenario_dir.clone();
-    if let Some(d) = &given_scenario {
-        if !scenario_done(d, sc.name(), args.seed) {
-            bail!(
-                "--scenario-dir {}: not a finished `{}` scenario of seed {}",
-                d.display(),
-                sc.name(),
-                args.seed
-            );
-        }
-    }
-    if let Some(m) = &args.map {
-        if !m.is_file() {
-            bail!("--map {}: no such file", m.display());
-        }
-    }
     let scenario = given_scenario.unwrap_or_else(|| dir.join("scenario"));
     let map = args.map.clone().unwrap_or_else(|| dir.join("map.db"));
     let run_dir = dir.join("run");

@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use super::flag_values;
 use anyhow::{bail, Context};
 use clap::ValueEnum;
 use reloc_pdr_core::trajectory::STANDSTILL_S;
@@ -86,11 +87,16 @@ pub struct Args {
     #[arg(long, value_enum, default_value = "interpolate")]
     associate: AssociateArg,
     /// Maximum time difference of a nearest-stamp pair, seconds (evo --t_max_diff).
-    #[arg(long, default_value_t = EVO_DEFAULT_MAX_TIME_DIFF_S)]
+    #[arg(
+        long,
+        value_parser = flag_values::positive,
+        allow_negative_numbers = true,
+        default_value_t = EVO_DEFAULT_MAX_TIME_DIFF_S
+    )]
     t_max_diff: f64,
     /// With --associate interpolate: a reference time at most this long after an estimate's last
     /// point takes that last position, seconds [default: 1 for marker references, 0 for TUM].
-    #[arg(long)]
+    #[arg(long, value_parser = flag_values::non_negative, allow_negative_numbers = true)]
     end_hold: Option<f64>,
     /// Error components.
     #[arg(long, value_enum, default_value = "horizontal")]
@@ -106,17 +112,27 @@ pub struct Args {
     #[arg(long, requires = "sync_accel")]
     sync_reference_accel: Option<PathBuf>,
     /// Seconds added to the estimate times to get reference times.
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, value_parser = flag_values::finite, allow_negative_numbers = true)]
     time_offset: Option<f64>,
     /// The estimates are a phone held this far ahead of the walker and the reference is the
     /// walker's body (marker points passed on foot): estimate points are moved back by it along
     /// their direction of motion before comparing, metres.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(
+        long,
+        value_parser = flag_values::non_negative,
+        allow_negative_numbers = true,
+        default_value_t = 0.0
+    )]
     phone_ahead: f64,
     /// A per-step trajectory (CSV) stands still where two steps are more than this apart: the
     /// position is held until one step period before the later step, seconds (0: interpolate
     /// across the pause).
-    #[arg(long, default_value_t = STANDSTILL_S, allow_hyphen_values = true)]
+    #[arg(
+        long,
+        value_parser = flag_values::non_negative,
+        allow_negative_numbers = true,
+        default_value_t = STANDSTILL_S
+    )]
     standstill: f64,
     /// Output directory.
     #[arg(long)]

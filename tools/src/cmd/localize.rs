@@ -20,6 +20,7 @@ use reloc_pdr_core::trajectory::read_tum;
 use reloc_pdr_eval::localization::interpolate;
 use reloc_pdr_maps::store::{query_camera, Map};
 
+use super::flag_values;
 use super::matcher::{self, Matcher};
 
 /// Arguments of `reloc-pdr localize`.
@@ -59,56 +60,108 @@ pub struct Args {
     /// Radius of the prior, metres.
     #[arg(
         long,
+        value_parser = flag_values::positive,
+        allow_negative_numbers = true,
         default_value_t = 5.0,
-        requires = "prior",
-        allow_hyphen_values = true
+        requires = "prior"
     )]
     prior_radius: f64,
     /// Database images retrieved per query.
-    #[arg(long, default_value_t = 10)]
+    #[arg(
+        long,
+        value_parser = flag_values::at_least_one,
+        allow_negative_numbers = true,
+        default_value_t = 10
+    )]
     top_k: usize,
     /// Largest scene cluster (the retrieved image and its most covisible images; default 10,
     /// and 6 with --prior).
-    #[arg(long, value_name = "N")]
+    #[arg(
+        long,
+        value_parser = flag_values::at_least_one,
+        allow_negative_numbers = true,
+        value_name = "N"
+    )]
     max_cluster: Option<usize>,
     /// Turn off the perceptual-aliasing check (pose vs. the supporting database camera).
     #[arg(long)]
     no_aliasing_check: bool,
     /// Aliasing check: largest distance to the supporting database camera, metres.
-    #[arg(long, default_value_t = 8.0)]
+    #[arg(
+        long,
+        value_parser = flag_values::positive,
+        allow_negative_numbers = true,
+        default_value_t = 8.0
+    )]
     alias_distance: f64,
     /// Aliasing check: largest viewing-direction angle to it, degrees.
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(
+        long,
+        value_parser = flag_values::positive,
+        allow_negative_numbers = true,
+        default_value_t = 60.0
+    )]
     alias_angle: f64,
     /// PnP RANSAC inlier threshold, pixels at the query image's resolution.
-    #[arg(long, default_value_t = PnpConfig::default().max_error_px)]
+    #[arg(
+        long,
+        value_parser = flag_values::positive,
+        allow_negative_numbers = true,
+        default_value_t = PnpConfig::default().max_error_px
+    )]
     pnp_threshold: f64,
     /// Localize only every N-th listed photo.
-    #[arg(long, default_value_t = 1)]
+    #[arg(
+        long,
+        value_parser = flag_values::at_least_one,
+        allow_negative_numbers = true,
+        default_value_t = 1
+    )]
     every: usize,
     /// Worker threads (each runs its own feature network).
-    #[arg(long, default_value_t = 1)]
+    #[arg(
+        long,
+        value_parser = flag_values::at_least_one,
+        allow_negative_numbers = true,
+        default_value_t = 1
+    )]
     threads: usize,
     /// Query keypoints kept, best first (default: the map's `--max-keypoints` budget).
-    #[arg(long)]
+    #[arg(long, value_parser = flag_values::at_least_one, allow_negative_numbers = true)]
     query_keypoints: Option<usize>,
     /// PnP RANSAC samples from this many correspondences of the most similar descriptors
     /// (0: from all).
-    #[arg(long, default_value_t = reloc_pdr_core::relocalization::config::RANSAC_POINTS)]
+    #[arg(
+        long,
+        value_parser = flag_values::zero_or_at_least_four,
+        allow_negative_numbers = true,
+        default_value_t = reloc_pdr_core::relocalization::config::RANSAC_POINTS
+    )]
     ransac_points: usize,
     /// Match each cluster once against its 3-D points' descriptors (one per point) instead of
     /// against each cluster image.
     #[arg(long)]
     match_cluster_points: bool,
     /// PnP RANSAC iterations (at most; it stops earlier once confident).
-    #[arg(long, default_value_t = 1000)]
+    #[arg(
+        long,
+        value_parser = clap::value_parser!(i32).range(1..),
+        allow_negative_numbers = true,
+        default_value_t = 1000
+    )]
     ransac_iterations: i32,
     /// Stop trying clusters once a pose has this many inliers.
     #[arg(long, value_name = "N", default_value_t = RelocConfig::default().early_stop_inliers)]
     early_stop_inliers: u32,
     /// Drop a query keypoint whose matches in the cluster images lead to 3-D points more than
     /// this many metres apart (a repeated pattern); 0: keep every correspondence.
-    #[arg(long, value_name = "M", default_value_t = reloc_pdr_core::relocalization::config::AMBIGUITY_M)]
+    #[arg(
+        long,
+        value_parser = flag_values::non_negative,
+        allow_negative_numbers = true,
+        value_name = "M",
+        default_value_t = reloc_pdr_core::relocalization::config::AMBIGUITY_M
+    )]
     ambiguity_distance: f64,
     /// The local-feature ONNX model (default: .deps/models/<map's feature>.onnx).
     #[arg(long)]
@@ -134,18 +187,6 @@ fn log_path(out: &Path) -> PathBuf {
 
 /// Runs the command.
 pub fn execute(args: Args) -> anyhow::Result<()> {
-    if args.every == 0 || args.threads == 0 {
-        bail!("--every and --threads must be at least 1");
-    }
-    if !(args.prior_radius > 0.0 && args.prior_radius.is_finite()) {
-        bail!(
-            "--prior-radius must be a positive distance in metres, got {}",
-            args.prior_radius
-        );
-    }
-    if !(args.ambiguity_distance >= 0.0 && args.ambiguity_distance.is_finite()) {
-        bail!("--ambiguity-distance must be 0 (off) or a positive distance in metres");
-    }
     let map = Map::open(&args.map)?;
     let lmap = map
         .localization_map()

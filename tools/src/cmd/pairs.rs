@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 
 use reloc_pdr_core::features::FeatureKind;
 use reloc_pdr_maps::build::global::VladBackend;
@@ -13,6 +13,7 @@ use reloc_pdr_maps::build::GlobalBackend;
 use reloc_pdr_maps::mapping_pairs::{list_images, retrieval_pairs, write_pairs};
 
 use super::build_map::{feature_pool, netvlad_backend, Bars, DEFAULT_MAX_KEYPOINTS};
+use super::flag_values;
 
 /// Arguments of `reloc-pdr pairs`.
 #[derive(Debug, clap::Args)]
@@ -22,7 +23,12 @@ pub struct Args {
     #[arg(long)]
     images: PathBuf,
     /// Partners retrieved per image (the paper: 50).
-    #[arg(long, default_value_t = 50)]
+    #[arg(
+        long,
+        value_parser = flag_values::at_least_one,
+        allow_negative_numbers = true,
+        default_value_t = 50
+    )]
     top: usize,
     /// Output pairs file (`name0 name1` per line, each unordered pair once).
     #[arg(long)]
@@ -38,21 +44,20 @@ pub struct Args {
     #[arg(long)]
     model: Option<PathBuf>,
     /// Keypoints kept per image.
-    #[arg(long, default_value_t = DEFAULT_MAX_KEYPOINTS)]
+    #[arg(
+        long,
+        value_parser = flag_values::at_least_one,
+        allow_negative_numbers = true,
+        default_value_t = DEFAULT_MAX_KEYPOINTS
+    )]
     max_keypoints: usize,
     /// Parallel feature extractors (default: the cores).
-    #[arg(long)]
+    #[arg(long, value_parser = flag_values::at_least_one, allow_negative_numbers = true)]
     workers: Option<usize>,
 }
 
 /// Runs the command.
 pub fn execute(args: Args) -> anyhow::Result<()> {
-    if args.top == 0 {
-        bail!("--top must be at least 1");
-    }
-    if args.max_keypoints == 0 {
-        bail!("--max-keypoints must be at least 1");
-    }
     let t = Instant::now();
     let kind: FeatureKind = args.features.parse()?;
     let names = list_images(&args.images)?;

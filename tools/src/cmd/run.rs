@@ -24,6 +24,7 @@
 
 use std::path::{Path, PathBuf};
 
+use super::flag_values;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use reloc_pdr_core::fusion::config::{fusion_section_toml, split_fusion_section};
@@ -52,7 +53,13 @@ pub struct Args {
     #[arg(long, value_name = "F")]
     pub imu_format: Option<ImuFormat>,
     /// Rate the IMU is resampled to, Hz.
-    #[arg(long, value_name = "HZ", default_value_t = DEFAULT_RATE_HZ)]
+    #[arg(
+        long,
+        value_parser = flag_values::positive,
+        allow_negative_numbers = true,
+        value_name = "HZ",
+        default_value_t = DEFAULT_RATE_HZ
+    )]
     pub rate: f64,
     /// PDR config (TOML); missing keys take their defaults.
     #[arg(long, value_name = "CFG.toml")]

@@ -19,6 +19,7 @@ use reloc_pdr_maps::store::query_camera;
 use reloc_pdr_maps::store::Map;
 use serde::Serialize;
 
+use super::flag_values;
 use super::matcher::{self, Matcher};
 use super::run::{
     check_fusion_outputs, check_input_exists, fusion_setup, load_recording, ours_method,
@@ -34,7 +35,13 @@ pub struct LiveArgs {
     pub images: Option<PathBuf>,
     /// With --map: relocalization worker threads, each with its own feature network (in
     /// lockstep, with --prior or --lockstep, one worker with every core).
-    #[arg(long, value_name = "N", default_value_t = 1)]
+    #[arg(
+        long,
+        value_parser = flag_values::at_least_one,
+        allow_negative_numbers = true,
+        value_name = "N",
+        default_value_t = 1
+    )]
     pub threads: usize,
     /// With --map: send the fused live estimate as a position prior with each photo (the
     /// offline replay then waits for each answer, see --lockstep).
@@ -45,7 +52,13 @@ pub struct LiveArgs {
     #[arg(long)]
     pub lockstep: bool,
     /// With --map: a step takes the photo nearest in time within this many seconds.
-    #[arg(long, value_name = "S", default_value_t = 0.2)]
+    #[arg(
+        long,
+        value_parser = flag_values::non_negative,
+        allow_negative_numbers = true,
+        value_name = "S",
+        default_value_t = 0.2
+    )]
     pub photo_tolerance: f64,
     /// With --map: keep each fix at its photo's time (default: moved to its step's time by the
     /// PDR motion between).
@@ -71,11 +84,22 @@ pub struct LiveArgs {
     #[arg(long, value_name = "PATH")]
     pub global_model: Option<PathBuf>,
     /// With --map: database images retrieved per photo.
-    #[arg(long, value_name = "K", default_value_t = 10)]
+    #[arg(
+        long,
+        value_parser = flag_values::at_least_one,
+        allow_negative_numbers = true,
+        value_name = "K",
+        default_value_t = 10
+    )]
     pub top_k: usize,
     /// With --map: largest scene cluster (a retrieved image and its most covisible images;
     /// default 10, and 6 with --prior).
-    #[arg(long, value_name = "N")]
+    #[arg(
+        long,
+        value_parser = flag_values::at_least_one,
+        allow_negative_numbers = true,
+        value_name = "N"
+    )]
     pub max_cluster: Option<usize>,
     /// With --map: turn off the relocalizer's perceptual-aliasing check.
     #[arg(long)]
@@ -86,11 +110,21 @@ pub struct LiveArgs {
     pub match_cluster_points: bool,
     /// With --map: PnP RANSAC inlier threshold, pixels at the photo's resolution (default:
     /// the relocalizer's).
-    #[arg(long, value_name = "PX")]
+    #[arg(
+        long,
+        value_parser = flag_values::positive,
+        allow_negative_numbers = true,
+        value_name = "PX"
+    )]
     pub pnp_threshold: Option<f64>,
     /// With --map: drop a photo keypoint whose matches lead to 3-D points more than this many
     /// metres apart (0: keep every correspondence; default: the relocalizer's).
-    #[arg(long, value_name = "M")]
+    #[arg(
+        long,
+        value_parser = flag_values::non_negative,
+        allow_negative_numbers = true,
+        value_name = "M"
+    )]
     pub ambiguity_distance: Option<f64>,
     /// With --map: stop trying a photo's scene clusters once a pose has this many inliers
     /// (default: the relocalizer's, 150).
@@ -192,9 +226,6 @@ pub fn run_map(
     let Some(images) = live_args.images.as_deref() else {
         bail!("--map needs --images images.csv");
     };
-    if live_args.threads == 0 {
-        bail!("--threads must be at least 1");
-    }
     check_input_exists(imu_path, "--imu")?;
     check_input_exists(map_path, "--map")?;
     check_input_exists(images, "--images")?;
@@ -272,9 +303,6 @@ pub fn run_map(
         reloc_config.pnp.max_error_px = px;
     }
     if let Some(d) = live_args.ambiguity_distance {
-        if !(d >= 0.0 && d.is_finite()) {
-            bail!("--ambiguity-distance must be 0 (off) or a positive distance in metres");
-        }
         reloc_config.ambiguity_m = (d > 0.0).then_some(d);
     }
     let reloc = Arc::new(matcher::apply(
