@@ -211,9 +211,24 @@ fn a_tag_file_with_bad_rows_is_an_error() {
 
 #[test]
 fn map_info_of_a_missing_map_is_an_error() {
-    let o = reloc(&["map-info", "/nonexistent/map.db", "--json"]);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("no such map file"));
+    // The map as a positional argument or as `--map`, the way the other subcommands take it.
+    for args in [
+        &["/nonexistent/map.db"][..],
+        &["--map", "/nonexistent/map.db"],
+    ] {
+        let o = reloc(&[&["map-info"], args, &["--json"]].concat());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.contains("/nonexistent/map.db: no such map file"),
+            "{err}"
+        );
+    }
+    // Neither, or both.
+    for args in [&[][..], &["a.db", "--map", "b.db"]] {
+        let o = reloc(&[&["map-info"], args].concat());
+        assert_eq!(o.status.code(), Some(2), "{args:?}: clap's usage error");
+    }
 }
 
 /// Camera centres of `mapping/groundtruth.tum` (frame i = image `i + 1`).

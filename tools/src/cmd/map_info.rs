@@ -8,7 +8,15 @@ use reloc_pdr_maps::store::{Map, StoreKind};
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// The map file.
-    map: PathBuf,
+    #[arg(
+        value_name = "MAP",
+        required_unless_present = "map_flag",
+        conflicts_with = "map_flag"
+    )]
+    map: Option<PathBuf>,
+    /// The map file, given as the other subcommands take it (`--map MAP`).
+    #[arg(long = "map", value_name = "MAP")]
+    map_flag: Option<PathBuf>,
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
@@ -16,7 +24,10 @@ pub struct Args {
 
 /// Runs the command.
 pub fn execute(args: Args) -> anyhow::Result<()> {
-    let map = Map::open(&args.map)?;
+    let Some(path) = args.map.or(args.map_flag) else {
+        anyhow::bail!("give the map file: `map-info MAP` or `map-info --map MAP`");
+    };
+    let map = Map::open(&path)?;
     let s = map.stats()?;
     let m = map.meta();
     let kind = match m.kind {
@@ -47,7 +58,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&json)?);
         return Ok(());
     }
-    println!("{} ({kind})", args.map.display());
+    println!("{} ({kind})", path.display());
     println!(
         "  {} images, {} cameras, {} keypoints, {} matched pairs",
         s.images, s.cameras, s.keypoints, s.matched_pairs
