@@ -382,7 +382,6 @@ fn global_descriptor_options_are_checked() {
             vec!["--global", "netvlad", "--global-model", grey],
             "[1, 3, H, W]",
         ),
-        (vec!["--global", "bow"], "unknown global descriptor"),
     ] {
         expect_failure(dir.path(), &extra, &model, &images, needle);
     }

@@ -1,6 +1,7 @@
-//! Numeric flags outside their domain: clap refuses them before any file is read, naming the
-//! flag (usage error, exit 2); the domain's edge value is taken (the command then fails on its
-//! missing input files instead).
+//! Flags outside their domain (numbers, and names the library parses: feature kinds, global
+//! descriptors, shard specs): clap refuses them before any file is read, naming the flag (usage
+//! error, exit 2); the domain's edge value is taken (the command then fails on its missing
+//! input files instead).
 
 use std::path::Path;
 use std::process::Command;
@@ -63,7 +64,7 @@ fn run(args: &[String]) -> (Option<i32>, String) {
 }
 
 #[test]
-fn numeric_flags_outside_their_domain_are_refused_by_name() {
+fn flags_outside_their_domain_are_refused_by_name() {
     let dir = tempfile::tempdir().unwrap();
     let positive = "must be a positive number";
     let non_negative = "must be 0 or a positive number";
@@ -219,6 +220,39 @@ fn numeric_flags_outside_their_domain_are_refused_by_name() {
             "0",
         ),
         ("demo", &[], "--threads", "0", at_least_one, "1"),
+        (
+            "build-map",
+            &[],
+            "--features",
+            "orb",
+            "unknown local feature `orb`",
+            "superpoint",
+        ),
+        (
+            "pairs",
+            &[],
+            "--features",
+            "XFeat",
+            "unknown local feature `XFeat`",
+            "xfeat",
+        ),
+        (
+            "build-map",
+            &[],
+            "--global",
+            "bow",
+            "unknown global descriptor `bow`",
+            "netvlad",
+        ),
+        (
+            "build-map",
+            &[],
+            "--shard",
+            "3/2",
+            "need 1 <= K <= N",
+            "2/2",
+        ),
+        ("build-map", &[], "--shard", "x", "expected K/N", "1/1"),
     ];
     for &(cmd, extra, flag, bad, message, edge) in cases {
         let mut args = base(cmd, dir.path());
@@ -246,6 +280,12 @@ fn numeric_flags_outside_their_domain_are_refused_by_name() {
         assert_eq!(code, Some(2), "{start} {length}: {err}");
         assert!(err.contains("invalid value"), "{err}");
     }
+    // A tag family without tags to detect.
+    let mut args = base("build-map", dir.path());
+    args.extend(["--tag-family", "tag16h5"].map(String::from));
+    let (code, err) = run(&args);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--tags <TAGS>|--tag-size <TAG_SIZE>"), "{err}");
     assert_eq!(
         std::fs::read_dir(dir.path()).unwrap().count(),
         0,

@@ -2,6 +2,7 @@
 //! (`reloc_pdr_maps::build::run`), with progress bars and a summary.
 
 use std::path::{Path, PathBuf};
+use std::str::FromStr;
 use std::sync::Mutex;
 
 use anyhow::{bail, Context};
@@ -36,30 +37,35 @@ pub struct Args {
     #[arg(long)]
     database: Option<PathBuf>,
     /// Surveyed tags (`world/tags.csv` format): the map comes out in their frame.
-    #[arg(long, conflicts_with = "tag_size")]
+    #[arg(long, conflicts_with = "tag_size", group = "tag_source")]
     tags: Option<PathBuf>,
     /// AprilTag edge (black square), metres: metric scale and z up from the tags.
-    #[arg(long, value_parser = flag_values::positive, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_parser = flag_values::positive,
+        allow_negative_numbers = true,
+        group = "tag_source"
+    )]
     tag_size: Option<f64>,
-    /// AprilTag family.
-    #[arg(long, default_value = "tag36h11")]
+    /// AprilTag family (with --tags or --tag-size).
+    #[arg(long, default_value = "tag36h11", requires = "tag_source")]
     tag_family: String,
     /// Local features: xfeat or superpoint.
-    #[arg(long, default_value = "xfeat")]
-    features: String,
+    #[arg(long, default_value = "xfeat", value_parser = flag_values::library(FeatureKind::from_str))]
+    features: FeatureKind,
     /// The local-feature ONNX model (default: .deps/models/xfeat.onnx).
     #[arg(long)]
     feature_model: Option<PathBuf>,
     /// Global descriptor: vlad (no weights) or netvlad (--global-model).
-    #[arg(long, default_value = "vlad")]
-    global: String,
+    #[arg(long, default_value = "vlad", value_parser = flag_values::library(GlobalKind::parse))]
+    global: GlobalKind,
     /// NetVLAD-style ONNX model for --global netvlad: one RGB input [1,3,H,W] in [0,1], one
     /// vector out. Queries against the map must pass the same file.
     #[arg(long)]
     global_model: Option<PathBuf>,
     /// Extract and match shard K of N (1-based) into --out.
-    #[arg(long, conflicts_with = "merge")]
-    shard: Option<String>,
+    #[arg(long, conflicts_with = "merge", value_parser = flag_values::library(ShardSpec::from_str))]
+    shard: Option<ShardSpec>,
     /// Join these shard files, triangulate and write the map.
     #[arg(long, num_args = 1..)]
     merge: Vec<PathBuf>,
@@ -143,7 +149,7 @@ impl Bars {
 
 /// Runs the command.
 pub fn execute(args: Args) -> anyhow::Result<()> {
-    let kind: FeatureKind = args.features.parse()?;
+    let kind = args.features;
     let mut config = BuildConfig::new(&args.colmap, &args.images, &args.out);
     config.database = args.database.clone();
     config.frame = match (&args.tags, args.tag_size) {
@@ -158,7 +164,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         (None, None) => FrameSource::Colmap,
     };
     config.work = match (&args.shard, args.merge.is_empty()) {
-        (Some(s), _) => Work::Shard(s.parse::<ShardSpec>()?),
+        (Some(s), _) => Work::Shard(*s),
         (None, false) => Work::Merge(args.merge.clone()),
         (None, true) => Work::OneShot,
     };
@@ -176,7 +182,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
 
     let vlad = VladBackend::default();
     let netvlad;
-    let global: Option<&dyn GlobalBackend> = match GlobalKind::parse(&args.global)? {
+    let global: Option<&dyn GlobalBackend> = match args.global {
         GlobalKind::Vlad => {
             if args.global_model.is_some() {
                 bail!("--global-model is only used with --global netvlad");

@@ -78,6 +78,21 @@ pub fn zero_or_at_least_four(text: &str) -> Result<usize, String> {
     }
 }
 
+/// A value of a library type read by the library's parser (feature kind, global descriptor,
+/// shard spec), so that an unknown value is refused while parsing, naming the flag; the error
+/// keeps the library's text without its `config: ` prefix.
+pub fn library<T, E: std::fmt::Display>(
+    parse: impl Fn(&str) -> Result<T, E> + Clone + Send + Sync + 'static,
+) -> impl Fn(&str) -> Result<T, String> + Clone + Send + Sync + 'static {
+    move |text| {
+        parse(text).map_err(|e| {
+            let m = e.to_string();
+            m.strip_prefix("config: ")
+                .map_or_else(|| m.clone(), str::to_owned)
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -108,6 +123,12 @@ mod tests {
         assert_eq!(zero_or_at_least_four("0"), Ok(0));
         assert_eq!(zero_or_at_least_four("4"), Ok(4));
         assert!(zero_or_at_least_four("3").is_err());
+        let shard = library(|s: &str| match s {
+            "1" => Ok(1),
+            _ => Err(format!("config: `{s}` is no shard")),
+        });
+        assert_eq!(shard("1"), Ok(1));
+        assert_eq!(shard("x"), Err("`x` is no shard".into()));
         assert_eq!(
             zero_or_at_least_four("-1"),
             Err("must be 0 (all) or at least 4".into())

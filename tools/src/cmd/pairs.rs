@@ -3,6 +3,7 @@
 //! hloc's `name0 name1` format.
 
 use std::path::PathBuf;
+use std::str::FromStr;
 use std::time::Instant;
 
 use anyhow::Context;
@@ -34,8 +35,8 @@ pub struct Args {
     #[arg(long)]
     out: PathBuf,
     /// Local features for the VLAD vocabulary: xfeat or superpoint.
-    #[arg(long, default_value = "xfeat")]
-    features: String,
+    #[arg(long, default_value = "xfeat", value_parser = flag_values::library(FeatureKind::from_str))]
+    features: FeatureKind,
     /// The local-feature ONNX model (default: .deps/models/xfeat.onnx).
     #[arg(long)]
     feature_model: Option<PathBuf>,
@@ -59,7 +60,7 @@ pub struct Args {
 /// Runs the command.
 pub fn execute(args: Args) -> anyhow::Result<()> {
     let t = Instant::now();
-    let kind: FeatureKind = args.features.parse()?;
+    let kind = args.features;
     let names = list_images(&args.images)?;
     let bars = Bars::new();
     let progress = |e| bars.event(e);
