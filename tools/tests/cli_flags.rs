@@ -1,5 +1,5 @@
-//! Flags outside their domain (numbers, and names the library parses: feature kinds, global
-//! descriptors, shard specs): clap refuses them before any file is read, naming the flag (usage
+//! Flags outside their domain (numbers, and values the library parses: feature kinds, global
+//! descriptors, shard specs, camera specs): clap refuses them before any file is read, naming the flag (usage
 //! error, exit 2); the domain's edge value is taken (the command then fails on its missing
 //! input files instead).
 
@@ -48,6 +48,9 @@ fn base(cmd: &str, dir: &Path) -> Vec<String> {
     args
 }
 
+/// A valid `--camera` spec.
+const PINHOLE: &str = "PINHOLE,640,480,500,500,320,240";
+
 /// A flag case: subcommand, extra arguments, flag, a bad value, its message, the domain's edge
 /// value.
 type FlagCase<'a> = (&'a str, &'a [&'a str], &'a str, &'a str, &'a str, &'a str);
@@ -69,38 +72,18 @@ fn flags_outside_their_domain_are_refused_by_name() {
     let positive = "must be a positive number";
     let non_negative = "must be 0 or a positive number";
     let at_least_one = "must be at least 1";
+    #[rustfmt::skip]
     let cases: &[FlagCase] = &[
         ("run", &[], "--rate", "0", positive, "1e-3"),
         ("run", &[], "--rate", "nan", positive, "100"),
         ("calibrate", &[], "--rate", "-100", positive, "50"),
         ("eval", &[], "--t-max-diff", "0", positive, "1e-6"),
         ("eval", &[], "--end-hold", "-1", non_negative, "0"),
-        (
-            "eval",
-            &[],
-            "--time-offset",
-            "inf",
-            "must be a finite number",
-            "-2.5",
-        ),
+        ("eval", &[], "--time-offset", "inf", "must be a finite number", "-2.5"),
         ("eval", &[], "--phone-ahead", "nan", non_negative, "0"),
         ("eval", &[], "--standstill", "-1", non_negative, "0"),
-        (
-            "localize",
-            &["--prior", "p.tum"],
-            "--prior-radius",
-            "-1",
-            positive,
-            "0.1",
-        ),
-        (
-            "localize",
-            &["--prior", "p.tum"],
-            "--prior-radius",
-            "nan",
-            positive,
-            "3",
-        ),
+        ("localize", &["--prior", "p.tum"], "--prior-radius", "-1", positive, "0.1"),
+        ("localize", &["--prior", "p.tum"], "--prior-radius", "nan", positive, "3"),
         ("localize", &[], "--top-k", "0", at_least_one, "1"),
         ("localize", &[], "--max-cluster", "-2", at_least_one, "1"),
         ("localize", &[], "--alias-distance", "0", positive, "0.5"),
@@ -109,150 +92,34 @@ fn flags_outside_their_domain_are_refused_by_name() {
         ("localize", &[], "--every", "0", at_least_one, "1"),
         ("localize", &[], "--threads", "0", at_least_one, "1"),
         ("localize", &[], "--query-keypoints", "0", at_least_one, "1"),
-        (
-            "localize",
-            &[],
-            "--ransac-points",
-            "3",
-            "0 (all) or at least 4",
-            "0",
-        ),
-        (
-            "localize",
-            &[],
-            "--ransac-iterations",
-            "0",
-            "not in 1..",
-            "1",
-        ),
-        (
-            "localize",
-            &[],
-            "--ambiguity-distance",
-            "-1",
-            non_negative,
-            "0",
-        ),
-        (
-            "run",
-            &["--map", "m.db"],
-            "--threads",
-            "0",
-            at_least_one,
-            "1",
-        ),
-        (
-            "run",
-            &["--map", "m.db"],
-            "--photo-tolerance",
-            "-0.1",
-            non_negative,
-            "0",
-        ),
+        ("localize", &[], "--ransac-points", "3", "0 (all) or at least 4", "0"),
+        ("localize", &[], "--ransac-iterations", "0", "not in 1..", "1"),
+        ("localize", &[], "--ambiguity-distance", "-1", non_negative, "0"),
+        ("localize", &[], "--camera", "PINHOLE,640", "expected MODEL,WIDTH,HEIGHT", PINHOLE),
+        ("run", &["--map", "m.db"], "--threads", "0", at_least_one, "1"),
+        ("run", &["--map", "m.db"], "--photo-tolerance", "-0.1", non_negative, "0"),
         ("run", &["--map", "m.db"], "--top-k", "0", at_least_one, "1"),
-        (
-            "run",
-            &["--map", "m.db"],
-            "--max-cluster",
-            "0",
-            at_least_one,
-            "1",
-        ),
-        (
-            "run",
-            &["--map", "m.db"],
-            "--pnp-threshold",
-            "inf",
-            positive,
-            "4",
-        ),
-        (
-            "run",
-            &["--map", "m.db"],
-            "--ambiguity-distance",
-            "nan",
-            non_negative,
-            "0",
-        ),
+        ("run", &["--map", "m.db"], "--max-cluster", "0", at_least_one, "1"),
+        ("run", &["--map", "m.db"], "--pnp-threshold", "inf", positive, "4"),
+        ("run", &["--map", "m.db"], "--ambiguity-distance", "nan", non_negative, "0"),
+        ("run", &["--map", "m.db"], "--camera", "FOO,1,2,3", "`FOO` is not supported", PINHOLE),
         ("build-map", &[], "--tag-size", "0", positive, "0.16"),
         ("build-map", &[], "--workers", "0", at_least_one, "1"),
         ("build-map", &[], "--max-keypoints", "0", at_least_one, "1"),
-        (
-            "build-map",
-            &[],
-            "--pairs-per-image",
-            "-1",
-            at_least_one,
-            "1",
-        ),
-        ("pairs", &[], "--top", "0", at_least_one, "1"),
-        (
-            "pairs",
-            &[],
-            "--max-keypoints",
-            "1.5",
-            "is not a whole number",
-            "1",
-        ),
-        ("pairs", &[], "--workers", "0", at_least_one, "1"),
-        (
-            "degrade-photos",
-            &[],
-            "--replace",
-            "1.5",
-            "must be a fraction in [0, 1]",
-            "1",
-        ),
-        (
-            "degrade-photos",
-            &[],
-            "--black",
-            "-0.5",
-            "must be a fraction in [0, 1]",
-            "0",
-        ),
-        (
-            "degrade-photos",
-            &[],
-            "--min-distance",
-            "nan",
-            non_negative,
-            "0",
-        ),
-        ("demo", &[], "--threads", "0", at_least_one, "1"),
-        (
-            "build-map",
-            &[],
-            "--features",
-            "orb",
-            "unknown local feature `orb`",
-            "superpoint",
-        ),
-        (
-            "pairs",
-            &[],
-            "--features",
-            "XFeat",
-            "unknown local feature `XFeat`",
-            "xfeat",
-        ),
-        (
-            "build-map",
-            &[],
-            "--global",
-            "bow",
-            "unknown global descriptor `bow`",
-            "netvlad",
-        ),
-        (
-            "build-map",
-            &[],
-            "--shard",
-            "3/2",
-            "need 1 <= K <= N",
-            "2/2",
-        ),
+        ("build-map", &[], "--pairs-per-image", "-1", at_least_one, "1"),
+        ("build-map", &[], "--features", "orb", "unknown local feature `orb`", "superpoint"),
+        ("build-map", &[], "--global", "bow", "unknown global descriptor `bow`", "netvlad"),
+        ("build-map", &[], "--shard", "3/2", "need 1 <= K <= N", "2/2"),
         ("build-map", &[], "--shard", "x", "expected K/N", "1/1"),
+        ("pairs", &[], "--top", "0", at_least_one, "1"),
+        ("pairs", &[], "--max-keypoints", "1.5", "is not a whole number", "1"),
+        ("pairs", &[], "--workers", "0", at_least_one, "1"),
+        ("pairs", &[], "--features", "XFeat", "unknown local feature `XFeat`", "xfeat"),
+        ("degrade-photos", &[], "--replace", "1.5", "must be a fraction in [0, 1]", "1"),
+        ("degrade-photos", &[], "--black", "-0.5", "must be a fraction in [0, 1]", "0"),
+        ("degrade-photos", &[], "--min-distance", "nan", non_negative, "0"),
+        ("demo", &[], "--threads", "0", at_least_one, "1"),
+        ("demo", &[], "--size", "10x10", "each side must be 16..=8192 pixels", "16x16"),
     ];
     for &(cmd, extra, flag, bad, message, edge) in cases {
         let mut args = base(cmd, dir.path());

@@ -69,8 +69,8 @@ pub struct Args {
     #[arg(long)]
     pub no_prior: bool,
     /// Image size WIDTHxHEIGHT of the scenario (default: the world's camera).
-    #[arg(long)]
-    pub size: Option<String>,
+    #[arg(long, value_parser = flag_values::image_size)]
+    pub size: Option<(u32, u32)>,
     /// Use this finished `simulate` output of the same scenario and seed instead of simulating
     /// (one scenario only).
     #[arg(long, conflicts_with = "all_scenarios")]
@@ -239,8 +239,8 @@ fn run_one(args: &Args, sc: DemoScenario, dir: &Path) -> Result<(String, Value)>
                 s(&scenario),
                 "--force".into(),
             ];
-            if let Some(size) = &args.size {
-                argv.extend(["--size".into(), size.clone()]);
+            if let Some((w, h)) = args.size {
+                argv.extend(["--size".into(), format!("{w}x{h}")]);
             }
             super::simulate::execute(parse("simulate", &argv)?)
         },

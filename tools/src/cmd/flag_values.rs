@@ -78,6 +78,23 @@ pub fn zero_or_at_least_four(text: &str) -> Result<usize, String> {
     }
 }
 
+/// An image size `WIDTHxHEIGHT`, each side 16..=8192 pixels.
+pub fn image_size(text: &str) -> Result<(u32, u32), String> {
+    let (w, h) = text
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("`{text}` is not WIDTHxHEIGHT"))?;
+    let parse = |v: &str| {
+        v.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("`{v}` is not a pixel count"))
+    };
+    let (w, h) = (parse(w)?, parse(h)?);
+    if w < 16 || h < 16 || w > 8192 || h > 8192 {
+        return Err("each side must be 16..=8192 pixels".into());
+    }
+    Ok((w, h))
+}
+
 /// A value of a library type read by the library's parser (feature kind, global descriptor,
 /// shard spec), so that an unknown value is refused while parsing, naming the flag; the error
 /// keeps the library's text without its `config: ` prefix.
@@ -123,6 +140,10 @@ mod tests {
         assert_eq!(zero_or_at_least_four("0"), Ok(0));
         assert_eq!(zero_or_at_least_four("4"), Ok(4));
         assert!(zero_or_at_least_four("3").is_err());
+        assert_eq!(image_size("640X480"), Ok((640, 480)));
+        for bad in ["640", "10x10", "640x9000", "ax480"] {
+            assert!(image_size(bad).is_err(), "{bad}");
+        }
         let shard = library(|s: &str| match s {
             "1" => Ok(1),
             _ => Err(format!("config: `{s}` is no shard")),

@@ -41,8 +41,12 @@ pub struct Args {
     #[arg(long)]
     out: PathBuf,
     /// Intrinsics of every query, `MODEL,W,H,PARAMS` (default: the map's camera).
-    #[arg(long, conflicts_with = "intrinsics")]
-    camera: Option<String>,
+    #[arg(
+        long,
+        conflicts_with = "intrinsics",
+        value_parser = flag_values::library(QueryCamera::parse_spec)
+    )]
+    camera: Option<QueryCamera>,
     /// Per-query intrinsics, hloc's `queries_with_intrinsics.txt` (`name MODEL W H PARAMS...`).
     #[arg(long)]
     intrinsics: Option<PathBuf>,
@@ -224,11 +228,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
 
     let list = read_query_list(&args.images, args.image_root.as_deref())?;
     let list: Vec<_> = list.into_iter().step_by(args.every).collect();
-    let all_camera = args
-        .camera
-        .as_deref()
-        .map(QueryCamera::parse_spec)
-        .transpose()?;
+    let all_camera = args.camera;
     let per_image = match &args.intrinsics {
         Some(p) => Some(reloc_pdr_core::relocalization::read_queries_with_intrinsics(p)?),
         None => None,

@@ -75,8 +75,12 @@ pub struct LiveArgs {
     #[arg(long, value_name = "PATH")]
     pub summary_json: Option<PathBuf>,
     /// With --map: photo intrinsics `MODEL,W,H,PARAMS` (default: the map's camera).
-    #[arg(long, value_name = "SPEC")]
-    pub camera: Option<String>,
+    #[arg(
+        long,
+        value_name = "SPEC",
+        value_parser = flag_values::library(QueryCamera::parse_spec)
+    )]
+    pub camera: Option<QueryCamera>,
     /// With --map: the local-feature ONNX model (default: .deps/models/<map's feature>.onnx).
     #[arg(long, value_name = "PATH")]
     pub feature_model: Option<PathBuf>,
@@ -277,8 +281,8 @@ pub fn run_map(
     let lmap = map
         .localization_map()
         .with_context(|| format!("cannot load the map {}", map_path.display()))?;
-    let camera = match &live_args.camera {
-        Some(spec) => QueryCamera::parse_spec(spec).context("--camera")?,
+    let camera = match live_args.camera {
+        Some(camera) => camera,
         None => match map.cameras()?.as_slice() {
             [c] => query_camera(c)?,
             _ => bail!("the map has several cameras: give --camera MODEL,W,H,PARAMS"),

@@ -11,6 +11,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use reloc_pdr_eval::synthetic::scenario::{simulate, Progress, SimulateOptions};
 use reloc_pdr_eval::synthetic::world::{WorldDescription, BUILTIN_SCENARIOS};
 
+use super::flag_values;
+
 /// Arguments of `reloc-pdr simulate`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -30,27 +32,11 @@ pub struct Args {
     #[arg(long)]
     force: bool,
     /// Image size WIDTHxHEIGHT (default: the world's camera, e.g. 640x480; the paper: 600x800).
-    #[arg(long, value_parser = parse_size)]
+    #[arg(long, value_parser = flag_values::image_size)]
     size: Option<(u32, u32)>,
     /// Print the built-in world description of --scenario as JSON and exit.
     #[arg(long)]
     print_world: bool,
-}
-
-fn parse_size(text: &str) -> Result<(u32, u32), String> {
-    let (w, h) = text
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("`{text}` is not WIDTHxHEIGHT"))?;
-    let parse = |v: &str| {
-        v.trim()
-            .parse::<u32>()
-            .map_err(|_| format!("`{v}` is not a pixel count"))
-    };
-    let (w, h) = (parse(w)?, parse(h)?);
-    if w < 16 || h < 16 || w > 8192 || h > 8192 {
-        return Err(format!("{w}x{h}: each side must be 16..=8192 pixels"));
-    }
-    Ok((w, h))
 }
 
 /// Progress bars, one per stage.
