@@ -20,9 +20,9 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Run the pipeline on a recorded walk (PDR; with --observations, fusion).
+    /// Run the pipeline on a recorded walk: PDR; with --observations or --map, fusion.
     Run(cmd::run::Args),
-    /// Fit the Weinberg step-length coefficient K on a walk of known length.
+    /// Fit the Weinberg step-length coefficient K on a walk with markers (to their positions).
     Calibrate(cmd::calibrate::Args),
     /// Evaluate trajectories against a reference: tables and plots.
     Eval(cmd::eval::Args),
