@@ -1,9 +1,13 @@
 //! File helpers shared by every writer: outputs are written to a temporary file beside the
-//! target and renamed into place, so that a failure never leaves a half-written file.
+//! target and renamed into place, so that a failure never leaves a half-written file. Each
+//! temporary file is registered while it is written ([`UnfinishedFile`]), so that an interrupt
+//! handler can delete them ([`remove_unfinished`]) before the process exits.
 
+use std::collections::BTreeSet;
 use std::fs::File;
 use std::io::{BufRead, BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::{Mutex, MutexGuard, PoisonError};
 
 use nalgebra::{Quaternion, UnitQuaternion};
 
@@ -23,6 +27,7 @@ where
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     }
+    let _unfinished = UnfinishedFile::new(&tmp);
     let result = (|| {
         let file = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
         let mut w = BufWriter::new(file);
@@ -38,6 +43,50 @@ where
             Err(e)
         }
     }
+}
+
+/// Temporary files being written now (see [`UnfinishedFile`]).
+static UNFINISHED: Mutex<BTreeSet<PathBuf>> = Mutex::new(BTreeSet::new());
+
+fn unfinished() -> MutexGuard<'static, BTreeSet<PathBuf>> {
+    UNFINISHED.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// A temporary file being written: [`remove_unfinished`] deletes it until this guard is
+/// dropped. Create it before the file, and drop it after the file is renamed or removed.
+#[derive(Debug)]
+pub struct UnfinishedFile(PathBuf);
+
+impl UnfinishedFile {
+    /// Registers `path`.
+    pub fn new(path: &Path) -> Self {
+        unfinished().insert(path.to_path_buf());
+        UnfinishedFile(path.to_path_buf())
+    }
+}
+
+impl Drop for UnfinishedFile {
+    fn drop(&mut self) {
+        unfinished().remove(&self.0);
+    }
+}
+
+/// Deletes every temporary file still being written (with SQLite's `-journal` and `-wal`
+/// siblings) and returns how many existed: for an interrupt handler, which then exits.
+pub fn remove_unfinished() -> usize {
+    let files = unfinished();
+    let mut removed = 0;
+    for path in files.iter() {
+        if std::fs::remove_file(path).is_ok() {
+            removed += 1;
+        }
+        for suffix in ["-journal", "-wal", "-shm"] {
+            let mut side = path.clone().into_os_string();
+            side.push(suffix);
+            let _ = std::fs::remove_file(side);
+        }
+    }
+    removed
 }
 
 /// The temporary sibling used by [`write_atomic`]: `.<name>.tmp-<pid>`.
@@ -260,6 +309,27 @@ mod tests {
         assert!(err.is_err());
         assert!(!target.exists());
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn the_temporary_file_is_registered_while_it_is_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("out.csv");
+        let tmp = temp_path(&target);
+        write_atomic(&target, |w| {
+            assert!(unfinished().contains(&tmp), "not registered while written");
+            w.write_all(b"x").map_err(|e| Error::io("t", e))
+        })
+        .unwrap();
+        assert!(
+            !unfinished().contains(&tmp),
+            "still registered after the rename"
+        );
+        let _ = write_atomic(&target, |_| Err(Error::Config("boom".into())));
+        assert!(
+            !unfinished().contains(&tmp),
+            "still registered after a failure"
+        );
     }
 
     #[test]

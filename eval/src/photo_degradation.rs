@@ -340,6 +340,7 @@ fn nearest_pose(truth: &[TumPose], t: f64) -> usize {
 
 fn write_black_image(w: u32, h: u32, target: &Path) -> Result<()> {
     let tmp = target.with_extension("png.tmp");
+    let _unfinished = reloc_pdr_core::io::UnfinishedFile::new(&tmp);
     image::GrayImage::new(w, h)
         .save_with_format(&tmp, image::ImageFormat::Png)
         .map_err(|e| reloc_pdr_core::Error::invalid(&tmp, format!("cannot write: {e}")))?;

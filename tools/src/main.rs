@@ -49,6 +49,7 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     init_logging(cli.verbose);
+    remove_unfinished_outputs_on_interrupt();
     let result = match cli.command {
         Command::Run(args) => cmd::run::execute(args),
         Command::Demo(args) => cmd::demo::execute(args),
@@ -69,6 +70,23 @@ fn main() -> ExitCode {
             eprintln!("error: {}", error_chain(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// Exit code of a run stopped by SIGINT (Ctrl-C), SIGTERM (a scheduler's preemption) or SIGHUP.
+const INTERRUPTED: i32 = 130;
+
+/// On SIGINT, SIGTERM or SIGHUP: delete the temporary files being written (a map, a trajectory,
+/// a plot), so that an interrupted run leaves no partial output beside the finished ones, and
+/// exit with [`INTERRUPTED`].
+fn remove_unfinished_outputs_on_interrupt() {
+    let handler = || {
+        let removed = reloc_pdr_core::io::remove_unfinished();
+        eprintln!("interrupted: {removed} unfinished output file(s) removed");
+        std::process::exit(INTERRUPTED);
+    };
+    if let Err(e) = ctrlc::set_handler(handler) {
+        tracing::warn!("no interrupt handler ({e}): an interrupted run may leave temporary files");
     }
 }
 

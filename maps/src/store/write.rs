@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use rusqlite::{params, Connection};
 
+use reloc_pdr_core::io::UnfinishedFile;
 use reloc_pdr_core::{Error, Result};
 
 use super::blob;
@@ -20,6 +21,8 @@ use crate::colmap::Camera;
 pub struct MapWriter {
     conn: Option<Connection>,
     tmp: PathBuf,
+    /// Keeps `tmp` on the list an interrupt handler deletes; dropped after `Drop` removes it.
+    _unfinished: UnfinishedFile,
     path: PathBuf,
     descriptor_type: DescriptorType,
 }
@@ -40,10 +43,12 @@ impl MapWriter {
             .ok_or_else(|| Error::invalid(path, "the map path has no file name"))?;
         let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
         let _ = std::fs::remove_file(&tmp);
+        let unfinished = UnfinishedFile::new(&tmp);
         let conn = Connection::open(&tmp).map_err(sql_err(&tmp))?;
         let w = MapWriter {
             conn: Some(conn),
             tmp,
+            _unfinished: unfinished,
             path: path.to_path_buf(),
             descriptor_type,
         };

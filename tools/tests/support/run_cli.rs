@@ -4,17 +4,20 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-/// `reloc-pdr ARGS`, waited for, its output captured.
-pub fn reloc(args: &[&str]) -> Output {
+/// `reloc-pdr ARGS`, to be spawned or run.
+pub fn reloc_command(args: &[&str]) -> Command {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let ort = std::env::var("ORT_DYLIB_PATH").unwrap_or_else(|_| {
         root.join(".deps/libonnxruntime.so.1.31.1")
             .to_string_lossy()
             .into_owned()
     });
-    Command::new(env!("CARGO_BIN_EXE_reloc-pdr"))
-        .args(args)
-        .env("ORT_DYLIB_PATH", ort)
-        .output()
-        .expect("run reloc-pdr")
+    let mut c = Command::new(env!("CARGO_BIN_EXE_reloc-pdr"));
+    c.args(args).env("ORT_DYLIB_PATH", ort);
+    c
+}
+
+/// `reloc-pdr ARGS`, waited for, its output captured.
+pub fn reloc(args: &[&str]) -> Output {
+    reloc_command(args).output().expect("run reloc-pdr")
 }
