@@ -17,7 +17,6 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use reloc_pdr_core::imu::ImuFormat;
 use reloc_pdr_core::io::write_atomic;
 use reloc_pdr_core::pdr::{
     calibrate_k, calibrate_k_local, calibrate_k_similarity, PathSegment, PdrConfig,
@@ -25,10 +24,8 @@ use reloc_pdr_core::pdr::{
 use reloc_pdr_core::Error;
 use reloc_pdr_eval::reference::{load_reference, Reference, ReferenceFormat};
 
-use super::flag_values;
 use super::run::{
-    check_input_exists, check_outputs, load_config, load_recording, run_pdr_with_progress,
-    DEFAULT_RATE_HZ,
+    check_input_exists, check_outputs, load_config, run_pdr_with_progress, ImuReadArgs,
 };
 
 /// Arguments of `reloc-pdr calibrate`.
@@ -37,18 +34,8 @@ pub struct Args {
     /// IMU recording of the calibration walk (any format `run` reads).
     #[arg(long, value_name = "WALK")]
     pub imu: PathBuf,
-    /// Format of --imu (csv|humolire|getsensordata|oxford); detected if absent.
-    #[arg(long, value_name = "F")]
-    pub imu_format: Option<ImuFormat>,
-    /// Rate the IMU is resampled to, Hz.
-    #[arg(
-        long,
-        value_parser = flag_values::positive,
-        allow_negative_numbers = true,
-        value_name = "HZ",
-        default_value_t = DEFAULT_RATE_HZ
-    )]
-    pub rate: f64,
+    #[command(flatten)]
+    pub imu_read: ImuReadArgs,
     /// Known path: a humolire folder (`keypoints.json` + `references.txt`) or a marker CSV
     /// `t,x,y[,id]`.
     #[arg(long, value_name = "MARKERS")]
@@ -88,13 +75,12 @@ pub fn execute(args: Args) -> Result<()> {
     ];
     inputs.extend(args.config.as_deref().map(|c| ("--config", c)));
     check_outputs(&inputs, &[("--out-config", args.out_config.as_path())])?;
-    base.validate_for_rate(args.rate)
-        .context("--rate does not suit the PDR config")?;
+    args.imu_read.check_rate(&base)?;
     let reference = load_reference(&args.reference, None)
         .with_context(|| format!("cannot read the reference {}", args.reference.display()))?;
     let segments = known_path(&reference)?;
 
-    let recording = load_recording(&args.imu, args.imu_format, args.rate)?;
+    let recording = args.imu_read.load(&args.imu)?;
     let steps = run_pdr_with_progress(&base, &recording)?;
     let markers: Vec<[f64; 3]> = reference.points.iter().map(|p| [p.t, p.x, p.y]).collect();
     let (k, description) = match args.fit {

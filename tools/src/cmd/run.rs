@@ -37,18 +37,15 @@ use reloc_pdr_core::trajectory::{steps_to_tum, write_trajectory_csv, write_tum};
 use reloc_pdr_core::Step;
 
 /// Default resampling rate, Hz (the paper's 100 Hz).
-pub const DEFAULT_RATE_HZ: f64 = 100.0;
+const DEFAULT_RATE_HZ: f64 = 100.0;
 /// Recordings with at least this many samples (about 1 h at 100 Hz) show a progress bar.
 const PROGRESS_MIN_SAMPLES: usize = 360_000;
 /// Samples processed between two progress bar updates.
 const PROGRESS_CHUNK: usize = 1 << 16;
 
-/// Arguments of `reloc-pdr run`.
-#[derive(Debug, clap::Args)]
-pub struct Args {
-    /// IMU recording: canonical CSV, humolire folder, GetSensorData logfile or Oxford CSV.
-    #[arg(long, value_name = "PATH", required_unless_present = "print_config")]
-    pub imu: Option<PathBuf>,
+/// How an IMU recording is read (`run`, `calibrate`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ImuReadArgs {
     /// Format of --imu (csv|humolire|getsensordata|oxford); detected from the content if absent.
     #[arg(long, value_name = "F")]
     pub imu_format: Option<ImuFormat>,
@@ -61,6 +58,49 @@ pub struct Args {
         default_value_t = DEFAULT_RATE_HZ
     )]
     pub rate: f64,
+}
+
+impl ImuReadArgs {
+    /// Fails when `config`'s filters do not suit --rate.
+    ///
+    /// # Errors
+    /// The config's error, in the context of --rate.
+    pub fn check_rate(&self, config: &PdrConfig) -> Result<()> {
+        config
+            .validate_for_rate(self.rate)
+            .context("--rate does not suit the PDR config")?;
+        Ok(())
+    }
+
+    /// Loads and resamples the IMU recording at `path`; warns when it has no gyroscope.
+    ///
+    /// # Errors
+    /// The reader's error (file, line, field) with context.
+    pub fn load(&self, path: &Path) -> Result<ImuRecording> {
+        let recording = imu::load(path, self.imu_format, self.rate)
+            .with_context(|| format!("cannot load the IMU recording {}", path.display()))?;
+        if recording.samples.is_empty() {
+            bail!("{}: the IMU recording has no sample", path.display());
+        }
+        if !recording.has_gyro {
+            eprintln!(
+                "warning: {} has no gyroscope: heading is unavailable and kept at 0 (step count \
+                 and step length are still estimated)",
+                path.display()
+            );
+        }
+        Ok(recording)
+    }
+}
+
+/// Arguments of `reloc-pdr run`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// IMU recording: canonical CSV, humolire folder, GetSensorData logfile or Oxford CSV.
+    #[arg(long, value_name = "PATH", required_unless_present = "print_config")]
+    pub imu: Option<PathBuf>,
+    #[command(flatten)]
+    pub imu_read: ImuReadArgs,
     /// PDR config (TOML); missing keys take their defaults.
     #[arg(long, value_name = "CFG.toml")]
     pub config: Option<PathBuf>,
@@ -155,11 +195,9 @@ pub fn execute(args: Args) -> Result<()> {
     let mut outputs = vec![("--out", out)];
     outputs.extend(args.tum.as_deref().map(|t| ("--tum", t)));
     check_outputs(&[("--imu", imu_path)], &outputs)?;
-    config
-        .validate_for_rate(args.rate)
-        .context("--rate does not suit the PDR config")?;
+    args.imu_read.check_rate(&config)?;
 
-    let recording = load_recording(imu_path, args.imu_format, args.rate)?;
+    let recording = args.imu_read.load(imu_path)?;
     let steps = run_pdr_with_progress(&config, &recording)?;
     write_trajectory_csv(out, &steps)
         .with_context(|| format!("cannot write the trajectory {}", out.display()))?;
@@ -228,26 +266,6 @@ fn same_path(a: &Path, b: &Path) -> bool {
         (Ok(a), Ok(b)) => a == b,
         _ => a == b,
     }
-}
-
-/// Loads and resamples an IMU recording; warns when it has no gyroscope.
-///
-/// # Errors
-/// The reader's error (file, line, field) with context.
-pub fn load_recording(path: &Path, format: Option<ImuFormat>, rate: f64) -> Result<ImuRecording> {
-    let recording = imu::load(path, format, rate)
-        .with_context(|| format!("cannot load the IMU recording {}", path.display()))?;
-    if recording.samples.is_empty() {
-        bail!("{}: the IMU recording has no sample", path.display());
-    }
-    if !recording.has_gyro {
-        eprintln!(
-            "warning: {} has no gyroscope: heading is unavailable and kept at 0 (step count and \
-             step length are still estimated)",
-            path.display()
-        );
-    }
-    Ok(recording)
 }
 
 /// Runs the streaming PDR over a recording, with a progress bar for long recordings.
@@ -382,13 +400,11 @@ fn run_fusion(
     let (fusion, methods) = fusion_setup(args)?;
     let inputs = [("--imu", imu_path), ("--observations", observations)];
     check_fusion_outputs(args, &methods, &inputs, out, &[])?;
-    config
-        .validate_for_rate(args.rate)
-        .context("--rate does not suit the PDR config")?;
+    args.imu_read.check_rate(config)?;
 
     let obs = read_observations(observations)
         .with_context(|| format!("cannot read the observations {}", observations.display()))?;
-    let recording = load_recording(imu_path, args.imu_format, args.rate)?;
+    let recording = args.imu_read.load(imu_path)?;
     let output = run_with_fixes(
         &recording,
         config,

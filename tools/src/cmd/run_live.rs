@@ -22,8 +22,7 @@ use serde::Serialize;
 use super::flag_values;
 use super::matcher::{self, Matcher};
 use super::run::{
-    check_fusion_outputs, check_input_exists, fusion_setup, load_recording, ours_method,
-    write_fusion_outputs, Args,
+    check_fusion_outputs, check_input_exists, fusion_setup, ours_method, write_fusion_outputs, Args,
 };
 
 /// The options of `run --map`.
@@ -254,9 +253,7 @@ pub fn run_map(
             .map(|p| ("--summary-json", p)),
     );
     check_fusion_outputs(args, &methods, &inputs, out, &extra)?;
-    config
-        .validate_for_rate(args.rate)
-        .context("--rate does not suit the PDR config")?;
+    args.imu_read.check_rate(config)?;
     let live = LiveConfig {
         photo_tolerance_s: live_args.photo_tolerance,
         align_fixes: !live_args.no_align_fixes,
@@ -273,7 +270,7 @@ pub fn run_map(
             images.display()
         );
     }
-    let recording = load_recording(imu_path, args.imu_format, args.rate)?;
+    let recording = args.imu_read.load(imu_path)?;
 
     let load = std::time::Instant::now();
     let map = Map::open(map_path)
