@@ -576,3 +576,38 @@ fn fuzz_seed_is_a_colmap_database_read_whole() {
     assert_eq!(g.config, TwoViewConfig::Uncalibrated);
     assert!(g.f.is_some() && g.e.is_some());
 }
+
+#[test]
+fn a_colmap_4_database_reads() {
+    // Written by pycolmap 4.2.1 (`tests/data/colmap42_database.py`): no pose-prior columns in
+    // `images`, a descriptor `type`, rigs and frames.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/colmap42.db");
+    let db = Database::open_read_only(&path).expect("a COLMAP 4.2 database opens");
+    let cameras = db.cameras().expect("cameras");
+    assert_eq!(cameras[&1].model, CameraModel::SimpleRadial);
+    assert_eq!((cameras[&1].width, cameras[&1].height), (640, 480));
+    let images = db.images().expect("images");
+    let rows: Vec<(u32, &str, u32, bool)> = images
+        .values()
+        .map(|i| (i.image_id, i.name.as_str(), i.camera_id, i.prior.is_some()))
+        .collect();
+    assert_eq!(rows, [(1, "a.png", 1, false), (2, "b.png", 1, false)]);
+    let sizes: Vec<(usize, usize)> = [1, 2]
+        .iter()
+        .map(|&id| {
+            let kp = db.keypoints(id).expect("keypoints").expect("present");
+            let d = db.descriptors(id).expect("descriptors").expect("present");
+            assert_eq!(d.cols, 128);
+            (kp.len(), d.data.len() / d.cols)
+        })
+        .collect();
+    assert_eq!(sizes, [(12, 12), (9, 9)]);
+    let matches = db.matches(1, 2).expect("matches").expect("present");
+    assert_eq!(matches, (0..7).map(|i| [i, i]).collect::<Vec<_>>());
+    let g = db
+        .two_view_geometry(1, 2)
+        .expect("two-view geometry")
+        .expect("present");
+    assert_eq!(g.config, TwoViewConfig::Calibrated);
+    assert_eq!(g.inliers.len(), 5);
+}

@@ -576,3 +576,30 @@ fn duplicate_names_ids_and_dangling_references_are_errors() {
     let e = err_of(dir.path());
     assert!(e.contains("unknown camera 5"), "{e}");
 }
+
+#[test]
+fn a_colmap_4_model_reads() {
+    // Written by pycolmap 4.2.1 (`tests/data/colmap42_fixtures.py`): text and binary, with
+    // `rigs` and `frames` (trivial: one rig, one frame per image); its point has no computed
+    // error (`-1`).
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/colmap42_model");
+    let text = colmap::read_model(&dir.join("text")).expect("text model");
+    let bin = colmap::read_model(&dir.join("bin")).expect("binary model");
+    for m in [&text, &bin] {
+        assert_eq!((m.rigs.len(), m.frames.len()), (1, 2));
+        let names: Vec<&str> = m.images.values().map(|i| i.name.as_str()).collect();
+        assert_eq!(names, ["a.png", "b.png"]);
+        let centre = m.images[&2].center();
+        assert!(
+            (centre - Point3::new(-0.2, 0.0, 0.0)).norm() < 1e-12,
+            "{centre}"
+        );
+        let p = &m.points3d[&1];
+        assert_eq!(p.track.len(), 2);
+        assert_eq!(p.rgb, [10, 20, 30]);
+        assert_eq!(m.images[&1].points2d[0].point3d_id, Some(1));
+        assert_eq!(m.cameras[&1].params, [500.0, 500.0, 320.0, 240.0]);
+    }
+    assert_eq!(text.images, bin.images);
+    assert_eq!(text.points3d, bin.points3d);
+}

@@ -70,7 +70,8 @@ pub struct DbImage {
     pub name: String,
     /// Camera id.
     pub camera_id: u32,
-    /// Pose prior `qw qx qy qz tx ty tz`, if any (COLMAP 3.8 leaves them NULL or NaN).
+    /// Pose prior `qw qx qy qz tx ty tz`, if any (COLMAP 3.8 leaves them NULL or NaN; the
+    /// databases of COLMAP 3.9 and later have no such columns).
     pub prior: Option<[f64; 7]>,
 }
 

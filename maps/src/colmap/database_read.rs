@@ -148,18 +148,47 @@ impl Database {
         Ok(out)
     }
 
-    /// All images by id.
-    pub fn images(&self) -> Result<BTreeMap<u32, DbImage>> {
-        let what = "reading table `images`";
+    /// The column names of `table`.
+    fn columns(&self, table: &str) -> Result<Vec<String>> {
+        let what = format!("reading the columns of table `{table}`");
         let mut stmt = self
             .conn
-            .prepare("SELECT image_id, name, camera_id, prior_qw, prior_qx, prior_qy, prior_qz, prior_tx, prior_ty, prior_tz FROM images ORDER BY image_id")
-            .map_err(|e| self.err(what, e))?;
+            .prepare(&format!("PRAGMA table_info({table})"))
+            .map_err(|e| self.err(&what, e))?;
+        let names = stmt
+            .query_map([], |r| r.get::<_, String>("name"))
+            .map_err(|e| self.err(&what, e))?
+            .collect::<rusqlite::Result<Vec<_>>>()
+            .map_err(|e| self.err(&what, e))?;
+        Ok(names)
+    }
+
+    /// All images by id. The pose-prior columns of COLMAP up to 3.8 are read where the table
+    /// has them; from COLMAP 3.9 on (`images(image_id, name, camera_id)`, priors in the
+    /// `pose_priors` table as positions only) `prior` is `None`.
+    pub fn images(&self) -> Result<BTreeMap<u32, DbImage>> {
+        let what = "reading table `images`";
+        const PRIORS: [&str; 7] = [
+            "prior_qw", "prior_qx", "prior_qy", "prior_qz", "prior_tx", "prior_ty", "prior_tz",
+        ];
+        let columns = self.columns("images")?;
+        let with_priors = PRIORS.iter().all(|c| columns.iter().any(|k| k == c));
+        let sql = if with_priors {
+            format!(
+                "SELECT image_id, name, camera_id, {} FROM images ORDER BY image_id",
+                PRIORS.join(", ")
+            )
+        } else {
+            "SELECT image_id, name, camera_id FROM images ORDER BY image_id".to_owned()
+        };
+        let mut stmt = self.conn.prepare(&sql).map_err(|e| self.err(what, e))?;
         let rows = stmt
             .query_map([], |r| {
                 let mut p = [None; 7];
-                for (k, v) in p.iter_mut().enumerate() {
-                    *v = r.get::<_, Option<f64>>(3 + k)?;
+                if with_priors {
+                    for (k, v) in p.iter_mut().enumerate() {
+                        *v = r.get::<_, Option<f64>>(3 + k)?;
+                    }
                 }
                 Ok((
                     r.get::<_, i64>(0)?,
