@@ -176,8 +176,9 @@ fn tiny_end_to_end_fused_rmse_bound() {
     eprintln!("replay of the observations: {again:.4} m vs live {ours:.4} m");
     assert!((again - ours).abs() < 0.02, "replay {again} vs live {ours}");
 
-    // Photos the camera left truncated (every 10th): the live run skips them, warns and counts
-    // them, and goes on with the rest.
+    // Photos the camera left truncated (every 10th) and photos rotated in their pixels (every
+    // 10th from the 5th; portrait, so the map camera does not fit them): the live run skips
+    // them, warns and counts them, and goes on with the rest.
     let cut = dir.path().join("cut");
     std::fs::create_dir_all(cut.join("images")).expect("mkdir");
     for f in ["images.csv", "camera.json", "imu.csv"] {
@@ -199,6 +200,12 @@ fn tiny_end_to_end_fused_rmse_bound() {
                     .to_string_lossy()
                     .into_owned(),
             );
+        } else if i % 10 == 5 {
+            image::open(&src)
+                .expect("decode")
+                .rotate90()
+                .save(&dst)
+                .expect("write");
         } else {
             std::fs::write(&dst, &bytes).expect("write");
         }
@@ -226,6 +233,10 @@ fn tiny_end_to_end_fused_rmse_bound() {
     assert_eq!(skipped, unreadable, "{stderr}");
     assert!(
         cut_names.iter().any(|n| stderr.contains(n.as_str())),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("another aspect ratio") && stderr.contains("240x320"),
         "{stderr}"
     );
 

@@ -14,6 +14,10 @@ use nalgebra::{Matrix3, Point3};
 use crate::io::for_each_text_row;
 use crate::{Error, Result};
 
+/// Largest relative change of the aspect ratio [`QueryCamera::scaled_to`] accepts (a resize
+/// rounds each side to whole pixels).
+pub const MAX_ASPECT_CHANGE: f64 = 0.01;
+
 /// A camera for PnP: size, pinhole intrinsics and OpenCV distortion `(k1, k2, p1, p2)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct QueryCamera {
@@ -152,14 +156,19 @@ impl QueryCamera {
     }
 
     /// This camera for an image of `width x height` (intrinsics scaled per axis), so that a
-    /// photo delivered at another resolution than calibrated still localizes.
-    pub fn scaled_to(&self, width: u32, height: u32) -> Self {
+    /// photo delivered at another resolution than calibrated still localizes; `None` when the
+    /// image has another aspect ratio (more than [`MAX_ASPECT_CHANGE`] off: a photo rotated
+    /// in its pixels, or cropped), which scaling would only stretch.
+    pub fn scaled_to(&self, width: u32, height: u32) -> Option<Self> {
         if width == self.width && height == self.height {
-            return *self;
+            return Some(*self);
         }
         let sx = f64::from(width) / f64::from(self.width);
         let sy = f64::from(height) / f64::from(self.height);
-        Self {
+        if (sx / sy - 1.0).abs() > MAX_ASPECT_CHANGE {
+            return None;
+        }
+        Some(Self {
             width,
             height,
             fx: self.fx * sx,
@@ -167,7 +176,7 @@ impl QueryCamera {
             cx: self.cx * sx,
             cy: self.cy * sy,
             dist: self.dist,
-        }
+        })
     }
 
     /// Projects a camera-frame point (z forward) to pixels with OpenCV's distortion; `None`
@@ -245,8 +254,12 @@ mod tests {
         let p = c.project(&Point3::new(0.1, -0.2, 2.0)).unwrap();
         assert!((p[0] - 345.0).abs() < 1e-9 && (p[1] - 190.0).abs() < 1e-9);
         assert!(c.project(&Point3::new(0.0, 0.0, -1.0)).is_none());
-        let s = c.scaled_to(320, 240);
+        let s = c.scaled_to(320, 240).unwrap();
         assert_eq!((s.fx, s.cx, s.cy), (250.0, 160.0, 120.0));
+        // 641 x 480 rounds like a resize; a portrait photo or a 16:9 crop does not fit.
+        assert!(c.scaled_to(641, 480).is_some());
+        assert!(c.scaled_to(480, 640).is_none());
+        assert!(c.scaled_to(640, 360).is_none());
     }
 
     #[test]

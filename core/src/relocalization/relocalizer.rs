@@ -397,8 +397,8 @@ impl Relocalizer {
     /// has another size).
     ///
     /// # Errors
-    /// An unreadable photo, networks that are not the map's, a failing network or OpenCV call,
-    /// a bad prior.
+    /// An unreadable photo, a photo of another aspect ratio than `camera`, networks that are
+    /// not the map's, a failing network or OpenCV call, a bad prior.
     pub fn localize_photo(
         &self,
         nets: &mut QueryNets,
@@ -422,7 +422,18 @@ impl Relocalizer {
             _ => self.vlad_descriptor(&features)?,
         };
         let global_ms = ms(t);
-        let camera = camera.scaled_to(image.width() as u32, image.height() as u32);
+        let (w, h) = (image.width() as u32, image.height() as u32);
+        let camera = camera.scaled_to(w, h).ok_or_else(|| {
+            Error::invalid(
+                path,
+                format!(
+                    "the photo is {w}x{h} but its camera is {}x{}: another aspect ratio (a \
+                     photo rotated in its pixels, or cropped) does not fit the camera's \
+                     intrinsics; give the photo its own camera (--camera, --intrinsics)",
+                    camera.width, camera.height
+                ),
+            )
+        })?;
         let mut out = self.localize_described(&features, &global, &camera, prior)?;
         out.times.features_ms = features_ms;
         out.times.global_ms = global_ms;
