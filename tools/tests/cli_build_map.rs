@@ -50,7 +50,9 @@ fn fixture(dir: &Path, names: &[&str]) -> (PathBuf, PathBuf) {
     std::fs::write(model.join("images.txt"), images_txt(names)).expect("write");
     std::fs::write(model.join("points3D.txt"), "").expect("write");
     for n in names {
-        std::fs::write(images.join(n), b"").expect("write");
+        image::GrayImage::new(640, 480)
+            .save(images.join(n))
+            .expect("write");
     }
     (model, images)
 }
@@ -137,9 +139,10 @@ fn excluding_an_image_the_model_does_not_have_is_an_error() {
 fn excluded_images_are_dropped_before_the_image_check() {
     let dir = tempfile::tempdir().expect("tmp");
     let (model, images) = fixture(dir.path(), &["a.png", "b.png"]);
-    // b.png is missing from the folder but excluded: the build goes on to the features and
-    // fails on a.png, an empty file, instead of listing b.png as missing.
+    // b.png is missing from the folder but excluded: the build goes on and fails on a.png,
+    // an empty file, instead of listing b.png as missing.
     std::fs::remove_file(images.join("b.png")).expect("rm");
+    std::fs::write(images.join("a.png"), b"").expect("write");
     let list = dir.path().join("exclude.txt");
     std::fs::write(&list, "b.png\n").expect("write");
     expect_failure(
@@ -148,6 +151,23 @@ fn excluded_images_are_dropped_before_the_image_check() {
         &model,
         &images,
         "a.png",
+    );
+}
+
+#[test]
+fn an_image_of_another_size_than_its_camera_is_an_error() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (model, images) = fixture(dir.path(), &["a.png", "b.png", "c.png"]);
+    // A half-size copy of b.png (the camera is 640x480).
+    image::GrayImage::new(320, 240)
+        .save(images.join("b.png"))
+        .expect("write");
+    expect_failure(
+        dir.path(),
+        &[],
+        &model,
+        &images,
+        "b.png: the image is 320x240 but its camera 1 in the model is 640x480",
     );
 }
 

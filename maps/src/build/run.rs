@@ -214,6 +214,26 @@ fn check_images(config: &BuildConfig, model: &Reconstruction) -> Result<()> {
             ),
         ));
     }
+    // Keypoints are taken in the image's pixels and triangulated with the model's intrinsics:
+    // an image of another size than its camera (a resized copy, another folder) would give a
+    // map that is wrong without any error.
+    for im in model.images.values() {
+        let path = config.images_dir.join(&im.name);
+        let (w, h) = image::image_dimensions(&path)
+            .map_err(|e| Error::invalid(&path, format!("cannot read the image size: {e}")))?;
+        if let Some(cam) = model.cameras.get(&im.camera_id) {
+            if (w, h) != (cam.width, cam.height) {
+                return Err(Error::invalid(
+                    &path,
+                    format!(
+                        "the image is {w}x{h} but its camera {} in the model is {}x{}: --images \
+                         must hold the photos the COLMAP model was made from, at their size",
+                        cam.camera_id, cam.width, cam.height
+                    ),
+                ));
+            }
+        }
+    }
     Ok(())
 }
 
