@@ -547,6 +547,18 @@ fn colmap_matches_importer_accepts_our_keypoints_and_descriptors() {
 /// database: `feature_extractor` (60 SIFT features at most) and `exhaustive_matcher` on two
 /// consecutive `tiny` seed 7 mapping renders. The reader must keep reading it whole, so the
 /// fuzzer starts from a file that reaches every table reader.
+/// Keypoints and SIFT descriptors (128 columns) of each of `ids`.
+fn sift_counts(db: &Database, ids: &[u32]) -> Vec<(usize, usize)> {
+    ids.iter()
+        .map(|&id| {
+            let kp = db.keypoints(id).expect("keypoints").expect("present");
+            let d = db.descriptors(id).expect("descriptors").expect("present");
+            assert_eq!(d.cols, 128);
+            (kp.len(), d.data.len() / d.cols)
+        })
+        .collect()
+}
+
 #[test]
 fn fuzz_seed_is_a_colmap_database_read_whole() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds/database/tiny.db");
@@ -556,16 +568,8 @@ fn fuzz_seed_is_a_colmap_database_read_whole() {
     let images = db.images().expect("images");
     let names: Vec<&str> = images.values().map(|i| i.name.as_str()).collect();
     assert_eq!(names, ["a.png", "b.png"]);
-    let counts: Vec<(usize, usize)> = images
-        .keys()
-        .map(|&id| {
-            let kp = db.keypoints(id).expect("keypoints").expect("present");
-            let d = db.descriptors(id).expect("descriptors").expect("present");
-            assert_eq!(d.cols, 128);
-            (kp.len(), d.data.len() / d.cols)
-        })
-        .collect();
-    assert_eq!(counts, [(107, 107), (92, 92)]);
+    let ids: Vec<u32> = images.keys().copied().collect();
+    assert_eq!(sift_counts(&db, &ids), [(107, 107), (92, 92)]);
     let matches = db.all_matches().expect("matches");
     assert_eq!(matches.len(), 1);
     assert_eq!((matches[0].0, matches[0].1.len()), ((1, 2), 38));
@@ -579,7 +583,7 @@ fn fuzz_seed_is_a_colmap_database_read_whole() {
 
 #[test]
 fn a_colmap_4_database_reads() {
-    // Written by pycolmap 4.2.1 (`tests/data/colmap42_database.py`): no pose-prior columns in
+    // Written by pycolmap 4.2.1 (`tests/data/colmap42_fixtures.py`): no pose-prior columns in
     // `images`, a descriptor `type`, rigs and frames.
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/colmap42.db");
     let db = Database::open_read_only(&path).expect("a COLMAP 4.2 database opens");
@@ -592,16 +596,7 @@ fn a_colmap_4_database_reads() {
         .map(|i| (i.image_id, i.name.as_str(), i.camera_id, i.prior.is_some()))
         .collect();
     assert_eq!(rows, [(1, "a.png", 1, false), (2, "b.png", 1, false)]);
-    let sizes: Vec<(usize, usize)> = [1, 2]
-        .iter()
-        .map(|&id| {
-            let kp = db.keypoints(id).expect("keypoints").expect("present");
-            let d = db.descriptors(id).expect("descriptors").expect("present");
-            assert_eq!(d.cols, 128);
-            (kp.len(), d.data.len() / d.cols)
-        })
-        .collect();
-    assert_eq!(sizes, [(12, 12), (9, 9)]);
+    assert_eq!(sift_counts(&db, &[1, 2]), [(12, 12), (9, 9)]);
     let matches = db.matches(1, 2).expect("matches").expect("present");
     assert_eq!(matches, (0..7).map(|i| [i, i]).collect::<Vec<_>>());
     let g = db
