@@ -71,7 +71,7 @@ pub struct DbImage {
     /// Camera id.
     pub camera_id: u32,
     /// Pose prior `qw qx qy qz tx ty tz`, if any (COLMAP 3.8 leaves them NULL or NaN; the
-    /// databases of COLMAP 3.9 and later have no such columns).
+    /// databases of later versions, such as COLMAP 4, have no such columns).
     pub prior: Option<[f64; 7]>,
 }
 

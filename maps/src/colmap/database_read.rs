@@ -163,9 +163,9 @@ impl Database {
         Ok(names)
     }
 
-    /// All images by id. The pose-prior columns of COLMAP up to 3.8 are read where the table
-    /// has them; from COLMAP 3.9 on (`images(image_id, name, camera_id)`, priors in the
-    /// `pose_priors` table as positions only) `prior` is `None`.
+    /// All images by id. The pose-prior columns of COLMAP 3.8 are read where the table has
+    /// them; later versions have none (COLMAP 4: `images(image_id, name, camera_id)`, priors
+    /// in a `pose_priors` table of positions) and `prior` is `None`.
     pub fn images(&self) -> Result<BTreeMap<u32, DbImage>> {
         let what = "reading table `images`";
         const PRIORS: [&str; 7] = [

@@ -1,8 +1,8 @@
 """Writes the COLMAP 4.2 fixtures (pycolmap 4.2.1) of the reader tests:
 
-- colmap42.db, a small database (`colmap_database::a_colmap_4_database_reads`): since COLMAP
-  3.9 the `images` table has no pose-prior columns (priors are in `pose_priors`), and COLMAP 4
-  adds rigs, frames and a descriptor `type`;
+- colmap42.db, a small database (`colmap_database::a_colmap_4_database_reads`): unlike
+  COLMAP 3.8's, its `images` table has no pose-prior columns (priors are in `pose_priors`),
+  and it has rigs, frames and a descriptor `type`;
 - colmap42_model/{text,bin}, a two-image model with rigs and frames
   (`colmap_model::a_colmap_4_model_reads`).
 
