@@ -71,22 +71,14 @@ impl Drop for UnfinishedFile {
     }
 }
 
-/// Deletes every temporary file still being written (with SQLite's `-journal` and `-wal`
-/// siblings) and returns how many existed: for an interrupt handler, which then exits.
+/// Deletes every temporary file still being written and returns how many existed: for an
+/// interrupt handler, which then exits. (The map writer's SQLite file has no journal beside it:
+/// it runs with `journal_mode = OFF`.)
 pub fn remove_unfinished() -> usize {
-    let files = unfinished();
-    let mut removed = 0;
-    for path in files.iter() {
-        if std::fs::remove_file(path).is_ok() {
-            removed += 1;
-        }
-        for suffix in ["-journal", "-wal", "-shm"] {
-            let mut side = path.clone().into_os_string();
-            side.push(suffix);
-            let _ = std::fs::remove_file(side);
-        }
-    }
-    removed
+    unfinished()
+        .iter()
+        .filter(|path| std::fs::remove_file(path).is_ok())
+        .count()
 }
 
 /// The temporary sibling used by [`write_atomic`]: `.<name>.tmp-<pid>`.

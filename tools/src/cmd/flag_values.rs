@@ -104,8 +104,10 @@ pub fn library<T, E: std::fmt::Display>(
     move |text| {
         parse(text).map_err(|e| {
             let m = e.to_string();
-            m.strip_prefix("config: ")
-                .map_or_else(|| m.clone(), str::to_owned)
+            match m.strip_prefix("config: ") {
+                Some(rest) => rest.to_owned(),
+                None => m,
+            }
         })
     }
 }
