@@ -184,6 +184,60 @@ pub struct ChainSmoother<const D: usize, U, B> {
     root_node: usize,
 }
 
+/// Inverse of a symmetric positive-definite matrix through `h = L diag(d) L^T` with a unit
+/// lower `L`; None when a pivot `d_j` is not positive and finite (where a Cholesky
+/// factorisation fails). Each elimination solves with it; with nalgebra's generic `Cholesky`
+/// in its place the fusion of the shared walks took 1.75x as long (docs/ARCHITECTURE.md).
+#[allow(clippy::needless_range_loop)] // triangular index loops, written as the formulas
+fn spd_inverse<const D: usize>(h: &SMatrix<f64, D, D>) -> Option<SMatrix<f64, D, D>> {
+    // Factor: d_j = h_jj - sum_k l_jk^2 d_k, l_ij = (h_ij - sum_k l_ik l_jk d_k) / d_j.
+    let mut l = [[0.0; D]; D];
+    let mut d = [0.0; D];
+    let mut d_inv = [0.0; D];
+    for j in 0..D {
+        let mut pivot = h[(j, j)];
+        for k in 0..j {
+            pivot -= l[j][k] * l[j][k] * d[k];
+        }
+        if !(pivot > 0.0 && pivot.is_finite()) {
+            return None;
+        }
+        d[j] = pivot;
+        d_inv[j] = 1.0 / pivot;
+        for i in j + 1..D {
+            let mut s = h[(i, j)];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k] * d[k];
+            }
+            l[i][j] = s * d_inv[j];
+        }
+    }
+    // M = L^-1 (unit lower triangular), then h^-1 = M^T diag(1 / d) M.
+    let mut m = [[0.0; D]; D];
+    for j in 0..D {
+        m[j][j] = 1.0;
+        for i in j + 1..D {
+            let mut s = 0.0;
+            for k in j..i {
+                s -= l[i][k] * m[k][j];
+            }
+            m[i][j] = s;
+        }
+    }
+    let mut inv = SMatrix::<f64, D, D>::zeros();
+    for i in 0..D {
+        for j in 0..=i {
+            let mut s = 0.0;
+            for k in i..D {
+                s += m[k][i] * d_inv[k] * m[k][j];
+            }
+            inv[(i, j)] = s;
+            inv[(j, i)] = s;
+        }
+    }
+    Some(inv)
+}
+
 fn graph_error(message: String) -> Error {
     Error::invalid("<factor graph>", message)
 }
@@ -348,7 +402,7 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
         if self.nodes.is_empty() || self.root_node != self.nodes.len() - 1 {
             return None;
         }
-        self.root_info.cholesky().map(|c| c.inverse())
+        spd_inverse(&self.root_info)
     }
 
     /// Current estimate of state `k` (panics on a bad index, like slice indexing).
@@ -426,13 +480,13 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
             h += l.ja.tr_mul(&l.ja);
             g -= l.ja.tr_mul(&l.e);
             let h_ab = l.ja.tr_mul(&l.jb);
-            let chol = h.cholesky().ok_or_else(|| {
+            let h_inv = spd_inverse(&h).ok_or_else(|| {
                 graph_error(format!(
                     "state {k} is not determined (singular information)"
                 ))
             })?;
-            let cond_g = chol.solve(&h_ab);
-            let cond_d = chol.solve(&g);
+            let cond_g = h_inv * h_ab;
+            let cond_d = h_inv * g;
             let info = l.jb.tr_mul(&l.jb) - h_ab.tr_mul(&cond_g);
             let vec = -l.jb.tr_mul(&l.e) - h_ab.tr_mul(&cond_d);
             let next = &mut self.nodes[k + 1];
@@ -442,7 +496,7 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
             node.cond_g = cond_g;
             node.cond_d = cond_d;
         } else {
-            let chol = h.cholesky().ok_or_else(|| {
+            let h_inv = spd_inverse(&h).ok_or_else(|| {
                 graph_error(format!(
                     "the newest state {k} is not determined (no prior or fix reaches it)"
                 ))
@@ -450,7 +504,7 @@ impl<const D: usize, U: UnaryFactor<D>, B: BetweenFactor<D>> ChainSmoother<D, U,
             self.root_info = h;
             self.root_node = k;
             let node = &mut self.nodes[k];
-            node.cond_d = chol.solve(&g);
+            node.cond_d = h_inv * g;
             node.cond_g = SMatrix::zeros();
         }
         Ok(())
@@ -635,6 +689,42 @@ mod tests {
         assert!((s.estimate(0)[0] - 2.0 / 3.0).abs() < 1e-12);
         assert!((s.estimate(1)[0] - 7.0 / 3.0).abs() < 1e-12);
         assert!(s.estimate(1)[1].abs() < 1e-12);
+    }
+
+    /// `spd_inverse` against nalgebra's Cholesky on random SPD matrices of the sizes both models
+    /// use (and 1, 3, 4), and None where a Cholesky factorisation fails.
+    #[test]
+    fn spd_inverse_matches_cholesky_and_refuses_what_cholesky_refuses() {
+        use rand::{RngExt, SeedableRng};
+        fn check<const D: usize>(rng: &mut rand_chacha::ChaCha8Rng) {
+            for _ in 0..50 {
+                let a = SMatrix::<f64, D, D>::from_fn(|_, _| rng.random_range(-1.0..1.0));
+                let h = a * a.transpose() + SMatrix::<f64, D, D>::identity() * 1e-3;
+                let ours = spd_inverse(&h).unwrap();
+                let theirs = h.cholesky().unwrap().inverse();
+                let scale = theirs.amax();
+                assert!(
+                    (ours - theirs).amax() <= 1e-9 * scale,
+                    "{D}x{D}: {ours} vs {theirs}"
+                );
+                assert_eq!(ours, ours.transpose());
+            }
+            // Positive semi-definite of rank D - 1, indefinite, and not finite.
+            let mut v = SVector::<f64, D>::zeros();
+            v[D - 1] = 1.0;
+            let singular = SMatrix::<f64, D, D>::identity() - v * v.transpose();
+            assert!(spd_inverse(&singular).is_none());
+            assert!(spd_inverse(&(-SMatrix::<f64, D, D>::identity())).is_none());
+            let mut nan = SMatrix::<f64, D, D>::identity();
+            nan[(0, 0)] = f64::NAN;
+            assert!(spd_inverse(&nan).is_none());
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        check::<1>(&mut rng);
+        check::<2>(&mut rng);
+        check::<3>(&mut rng);
+        check::<4>(&mut rng);
+        check::<5>(&mut rng);
     }
 
     #[test]
