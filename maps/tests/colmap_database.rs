@@ -3,7 +3,7 @@
 //! `point_triangulator` on our keypoints/two-view geometries and a poses-only binary model
 //! (hloc's way), and `matches_importer --match_type pairs` on our keypoints/descriptors.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -605,4 +605,58 @@ fn a_colmap_4_database_reads() {
         .expect("present");
     assert_eq!(g.config, TwoViewConfig::Calibrated);
     assert_eq!(g.inliers.len(), 5);
+}
+
+/// The COLMAP 4 fixture (a WAL database, as COLMAP 4 writes them) copied to `dir/sub`.
+fn colmap4_copy(dir: &Path, sub: &str) -> PathBuf {
+    let folder = dir.join(sub);
+    std::fs::create_dir(&folder).expect("folder");
+    let path = folder.join("database.db");
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/colmap42.db"),
+        &path,
+    )
+    .expect("copy");
+    path
+}
+
+fn image_names(db: &Database) -> Vec<String> {
+    let images = db.images().expect("images");
+    images.values().map(|i| i.name.clone()).collect()
+}
+
+#[test]
+fn a_wal_database_reads_with_nothing_created_beside_it() {
+    // Read-only, a WAL database without a log is opened immutable. A normal open creates
+    // `-shm` and `-wal` beside it, and fails where the folder cannot be written ("attempt to
+    // write a readonly database", as a user without write access sees it). The folder's name
+    // holds characters that a SQLite URI must encode.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = colmap4_copy(dir.path(), "a b?#%c");
+    let db = Database::open_read_only(&path).expect("opens");
+    assert_eq!(image_names(&db), ["a.png", "b.png"]);
+    let mut beside: Vec<String> = std::fs::read_dir(path.parent().expect("folder"))
+        .expect("list")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    beside.sort();
+    assert_eq!(beside, ["database.db"]);
+}
+
+#[test]
+fn a_wal_database_with_rows_still_in_its_log_reads_them() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = colmap4_copy(dir.path(), "db");
+    let writer = rusqlite::Connection::open(&path).expect("writer");
+    writer
+        .execute_batch(
+            "PRAGMA wal_autocheckpoint = 0;
+             INSERT INTO images (image_id, name, camera_id) VALUES (3, 'c.png', 1);",
+        )
+        .expect("insert");
+    let wal = path.with_file_name("database.db-wal");
+    assert!(std::fs::metadata(&wal).expect("log").len() > 0);
+    let db = Database::open_read_only(&path).expect("opens");
+    assert_eq!(image_names(&db), ["a.png", "b.png", "c.png"]);
+    drop(writer);
 }

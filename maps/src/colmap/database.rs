@@ -29,6 +29,43 @@ use reloc_pdr_core::{Error, Result};
 
 use super::camera::Camera;
 
+/// The `file:` URI that opens `path` immutable, when it is a SQLite file in WAL mode (header
+/// bytes 18 and 19 are 2) whose `-wal` log is absent or empty; None otherwise (and for a path
+/// that is not UTF-8), when it is opened by name.
+fn immutable_uri(path: &Path) -> Result<Option<String>> {
+    let mut header = [0u8; 20];
+    let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    if std::io::Read::read_exact(&mut file, &mut header).is_err()
+        || &header[..16] != b"SQLite format 3\0"
+        || header[18] != 2
+        || header[19] != 2
+    {
+        // Not a WAL database (or not SQLite at all: SQLite's own error says so).
+        return Ok(None);
+    }
+    let mut wal = path.as_os_str().to_owned();
+    wal.push("-wal");
+    if std::fs::metadata(&wal).is_ok_and(|m| m.len() > 0) {
+        return Ok(None);
+    }
+    let absolute = std::path::absolute(path).map_err(|e| Error::io(path, e))?;
+    let Some(name) = absolute.to_str() else {
+        return Ok(None);
+    };
+    // RFC 3986 unreserved characters and `/` stay; every other byte is %-encoded, as SQLite's
+    // URI parser decodes them (`?` and `#` would otherwise end the path).
+    let mut uri = String::from("file://");
+    for b in name.bytes() {
+        if b.is_ascii_alphanumeric() || b"/-._~".contains(&b) {
+            uri.push(char::from(b));
+        } else {
+            uri.push_str(&format!("%{b:02X}"));
+        }
+    }
+    uri.push_str("?immutable=1");
+    Ok(Some(uri))
+}
+
 /// COLMAP's largest image id plus one (`kMaxNumImages`), the pair-id multiplier.
 pub const MAX_NUM_IMAGES: u64 = 2_147_483_647;
 
@@ -255,6 +292,13 @@ impl Database {
 
     /// Opens an existing database read-only (a user's COLMAP work is never modified) and
     /// checks it has COLMAP's tables.
+    ///
+    /// COLMAP 4 writes its databases in WAL mode, where even a reader needs a `-shm` file
+    /// beside the database: in a folder the user cannot write (a shared dataset) SQLite then
+    /// fails with "attempt to write a readonly database". A WAL database whose write-ahead log
+    /// is absent or empty holds everything in its main file, so it is opened immutable: no
+    /// file is created beside it. One with a non-empty log (a COLMAP run still writing, or one
+    /// that stopped before its checkpoint) is opened normally, so that the log is read.
     pub fn open_read_only(path: &Path) -> Result<Self> {
         Self::open_with(path, OpenFlags::SQLITE_OPEN_READ_ONLY)
     }
@@ -263,8 +307,17 @@ impl Database {
         if !path.is_file() {
             return Err(Error::invalid(path, "COLMAP database does not exist"));
         }
-        let conn = Connection::open_with_flags(path, mode | OpenFlags::SQLITE_OPEN_NO_MUTEX)
-            .map_err(|e| Error::invalid(path, format!("cannot open SQLite file: {e}")))?;
+        let flags = mode | OpenFlags::SQLITE_OPEN_NO_MUTEX;
+        let immutable = if mode.contains(OpenFlags::SQLITE_OPEN_READ_ONLY) {
+            immutable_uri(path)?
+        } else {
+            None
+        };
+        let conn = match immutable {
+            Some(uri) => Connection::open_with_flags(uri, flags | OpenFlags::SQLITE_OPEN_URI),
+            None => Connection::open_with_flags(path, flags),
+        }
+        .map_err(|e| Error::invalid(path, format!("cannot open SQLite file: {e}")))?;
         let db = Self {
             conn,
             path: path.to_owned(),
