@@ -98,6 +98,37 @@ pub fn open(path: &Path) -> Result<File> {
     File::open(path).map_err(|e| Error::io(path, e))
 }
 
+/// The UTF-8 byte-order mark, which spreadsheet programs and some editors write at the start of
+/// a text file.
+pub const UTF8_BOM: &[u8] = b"\xef\xbb\xbf";
+
+/// Opens a text file for reading line by line, past a leading UTF-8 byte-order mark (else the
+/// mark would become part of the first field, which then is "not a number" in an error that
+/// shows nothing wrong).
+///
+/// # Errors
+/// [`Error::Io`] when the file cannot be opened or read.
+pub fn open_text(path: &Path) -> Result<BufReader<File>> {
+    let mut reader = BufReader::new(open(path)?);
+    let head = reader.fill_buf().map_err(|e| Error::io(path, e))?;
+    if head.starts_with(UTF8_BOM) {
+        reader.consume(UTF8_BOM.len());
+    }
+    Ok(reader)
+}
+
+/// Reads a whole UTF-8 text file without a leading byte-order mark (see [`open_text`]).
+///
+/// # Errors
+/// [`Error::Io`] when the file cannot be read or is not UTF-8.
+pub fn read_text(path: &Path) -> Result<String> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    Ok(match text.strip_prefix('\u{feff}') {
+        Some(rest) => rest.to_owned(),
+        None => text,
+    })
+}
+
 /// Opens a CSV file whose header must be exactly `expected` (names trimmed), for readers of
 /// the project's fixed-layout CSVs. Rows may have any field count: callers check it per line.
 ///
@@ -224,7 +255,7 @@ pub fn for_each_text_row<F>(path: &Path, mut row: F) -> Result<()>
 where
     F: FnMut(usize, &[&str]) -> Result<()>,
 {
-    let reader = BufReader::new(open(path)?);
+    let reader = open_text(path)?;
     for (i, line) in reader.lines().enumerate() {
         let line = line.map_err(|e| Error::io(path, e))?;
         let text = line.trim();
@@ -368,6 +399,39 @@ mod tests {
             .map(|(l, r)| (l, r.unwrap()[0].to_string()))
             .collect();
         assert_eq!(lines, [(2, "1".into()), (5, "3".into()), (7, "5".into())]);
+    }
+
+    #[test]
+    fn a_leading_byte_order_mark_is_skipped_and_nothing_else() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("bom.txt");
+        for (bytes, first) in [
+            (b"\xef\xbb\xbf1 2\n3 4\n".as_slice(), "1 2"),
+            (b"1 2\n3 4\n".as_slice(), "1 2"),
+            // A mark past the start is data.
+            (b"1 2\n\xef\xbb\xbf3 4\n".as_slice(), "1 2"),
+            (b"\xef\xbb\xbf".as_slice(), ""),
+        ] {
+            std::fs::write(&p, bytes).unwrap();
+            let expected = String::from_utf8(bytes.to_vec()).unwrap();
+            let expected = expected.strip_prefix('\u{feff}').unwrap_or(&expected);
+            assert_eq!(read_text(&p).unwrap(), expected);
+            let lines: Vec<String> = open_text(&p).unwrap().lines().map(|l| l.unwrap()).collect();
+            assert_eq!(lines.first().map_or("", String::as_str), first);
+            assert_eq!(lines.join("\n"), expected.trim_end());
+        }
+        // Rows of a file saved with a mark (a TUM file from a Windows editor) read.
+        std::fs::write(&p, b"\xef\xbb\xbf# t x\n1.5 2\n").unwrap();
+        let mut rows = Vec::new();
+        for_each_text_row(&p, |line, fields| {
+            rows.push((
+                line,
+                parse_numeric_row(fields, &["t", "x"], "t x", &p, line)?,
+            ));
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(rows, vec![(2, [1.5, 2.0])]);
     }
 
     #[test]

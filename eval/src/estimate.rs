@@ -1,7 +1,7 @@
 //! Estimated trajectories to evaluate: a trajectory CSV written by `reloc-pdr run` (one row per
 //! detected step) or a TUM trajectory (any tool), detected from the first content line.
 
-use std::io::{BufRead, BufReader};
+use std::io::BufRead;
 use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
@@ -147,7 +147,7 @@ pub fn default_label(path: &Path) -> String {
 /// # Errors
 /// I/O errors; `Invalid` for an empty file.
 pub fn detect_estimate_format(path: &Path) -> Result<EstimateFormat> {
-    let reader = BufReader::new(reloc_pdr_core::io::open(path)?);
+    let reader = reloc_pdr_core::io::open_text(path)?;
     for line in reader.lines() {
         let line = line.map_err(|e| EvalError::io(path, e))?;
         let text = line.trim();

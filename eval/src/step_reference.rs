@@ -11,11 +11,11 @@
 //! Metrics: count error `(detected − truth) / truth`; step-time precision and recall with a
 //! one-to-one matching of detected to reference times within ±tolerance.
 
-use std::io::{BufRead, BufReader};
+use std::io::BufRead;
 use std::path::Path;
 
 use reloc_pdr_core::imu::OXFORD_WALK_COLUMNS;
-use reloc_pdr_core::io::open;
+use reloc_pdr_core::io::open_text;
 
 use crate::error::{EvalError, Result};
 
@@ -30,7 +30,7 @@ const SECONDS_PER_NS: f64 = 1e-9;
 /// each must have `fields.len()` columns.
 fn rows(path: &Path, fields: &[&str]) -> Result<Vec<(usize, Vec<String>)>> {
     let mut out = Vec::new();
-    for (i, line) in BufReader::new(open(path)?).lines().enumerate() {
+    for (i, line) in open_text(path)?.lines().enumerate() {
         let line = line.map_err(|e| EvalError::io(path, e))?;
         if line.trim().is_empty() {
             continue;
@@ -89,7 +89,7 @@ pub fn read_oxford_step_count(path: &Path) -> Result<u64> {
 /// # Errors
 /// I/O errors; parse errors naming the line; `Invalid` for an empty file.
 pub fn read_oxford_origin_ns(path: &Path) -> Result<i64> {
-    for (i, line) in BufReader::new(open(path)?).lines().enumerate() {
+    for (i, line) in open_text(path)?.lines().enumerate() {
         let line = line.map_err(|e| EvalError::io(path, e))?;
         if let Some(first) = line.split(',').next().filter(|f| !f.trim().is_empty()) {
             return integer(first.trim(), path, i + 1, "timestamp_ns");

@@ -8,11 +8,8 @@
 use std::borrow::Cow;
 use std::path::Path;
 
-use crate::io::parse_f64;
+use crate::io::{parse_f64, UTF8_BOM};
 use crate::{Error, Result};
-
-/// The UTF-8 byte-order mark.
-pub(super) const UTF8_BOM: &[u8] = b"\xef\xbb\xbf";
 
 /// Reads a whole file (see [`as_text`] for the decoding).
 pub(super) fn read_text(path: &Path) -> Result<Vec<u8>> {

@@ -2,7 +2,7 @@
 //! clock; `camera.json` beside it gives `clock_offset_s`, IMU time = `t − clock_offset_s`), or
 //! an hloc list (`name` per line, or `queries_with_intrinsics.txt`: `name MODEL W H PARAMS...`).
 
-use std::io::{BufRead, BufReader};
+use std::io::BufRead;
 use std::path::{Path, PathBuf};
 
 use super::camera::{read_queries_with_intrinsics, QueryCamera};
@@ -94,7 +94,7 @@ pub fn read_query_list(source: &Path, root: Option<&Path>) -> Result<Vec<QuerySp
         out
     } else {
         // One name per line, or hloc's queries_with_intrinsics.
-        let reader = BufReader::new(crate::io::open(source)?);
+        let reader = crate::io::open_text(source)?;
         let mut with_intrinsics = false;
         let mut names = Vec::new();
         for line in reader.lines() {

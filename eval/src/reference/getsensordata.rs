@@ -7,10 +7,10 @@
 //! geodetic -> ECEF (height 0) -> ENU at the first fix, exact on the ellipsoid (no small-angle
 //! approximation). x = east, y = north. Floors are kept only as a note: errors are horizontal.
 
-use std::io::{BufRead, BufReader};
+use std::io::BufRead;
 use std::path::Path;
 
-use reloc_pdr_core::io::{open, parse_f64};
+use reloc_pdr_core::io::{open_text, parse_f64};
 
 use super::{RefPoint, Reference, ReferenceFormat};
 use crate::error::{EvalError, Result};
@@ -56,7 +56,7 @@ pub fn wgs84_to_local_enu(origin: GeodeticFix, fix: GeodeticFix) -> [f64; 3] {
 /// # Errors
 /// Parse errors naming file, line and field; `Invalid` when there are fewer than two `POSI` lines.
 pub fn read_posi(path: &Path) -> Result<Reference> {
-    let reader = BufReader::new(open(path)?);
+    let reader = open_text(path)?;
     let mut origin: Option<GeodeticFix> = None;
     let mut points: Vec<RefPoint> = Vec::new();
     let mut floors: Vec<String> = Vec::new();

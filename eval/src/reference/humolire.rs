@@ -7,10 +7,10 @@
 //! The start position counts as a reference point too, at t = 0 s (the start of the record,
 //! which is where the IMU clock starts): the walker stands there when the recording begins.
 
-use std::io::{BufRead, BufReader};
+use std::io::BufRead;
 use std::path::Path;
 
-use reloc_pdr_core::io::{open, parse_f64};
+use reloc_pdr_core::io::{open_text, parse_f64};
 use serde_json::Value;
 
 use super::{RefPoint, Reference, ReferenceFormat};
@@ -94,7 +94,7 @@ pub fn read_humolire(dir: &Path) -> Result<Reference> {
 
 /// Reads the pass times of `references.txt` (first field of each line after the header).
 fn read_pass_times(path: &Path) -> Result<Vec<f64>> {
-    let reader = BufReader::new(open(path)?);
+    let reader = open_text(path)?;
     let mut times = Vec::new();
     for (i, line) in reader.lines().enumerate() {
         let line = line.map_err(|e| EvalError::io(path, e))?;

@@ -9,7 +9,7 @@ mod getsensordata;
 mod humolire;
 mod markers;
 
-use std::io::{BufRead, BufReader};
+use std::io::BufRead;
 use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
@@ -202,7 +202,7 @@ pub fn detect_format(path: &Path) -> Result<ReferenceFormat> {
     if path.is_dir() {
         return Ok(ReferenceFormat::Humolire);
     }
-    let reader = BufReader::new(reloc_pdr_core::io::open(path)?);
+    let reader = reloc_pdr_core::io::open_text(path)?;
     for line in reader.lines() {
         let line = line.map_err(|e| EvalError::io(path, e))?;
         let text = line.trim();

@@ -133,7 +133,7 @@ pub fn write_tags_csv(path: &Path, tags: &[PlacedTag]) -> Result<()> {
 
 /// Reads `world/tags.csv` back (centre, normal and size; corners are recomputed and checked).
 pub fn read_tags_csv(path: &Path) -> Result<Vec<PlacedTag>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = reloc_pdr_core::io::read_text(path)?;
     let mut lines = text.lines();
     if lines.next().map(str::trim) != Some(TAGS_CSV_HEADER) {
         return Err(Error::parse(

@@ -50,7 +50,7 @@ const GEOMETRY_TOLERANCE: f64 = 0.01;
 /// form a square of `size` around `center`, or a repeated id; [`Error::Invalid`] for a file
 /// without tags.
 pub fn read_tag_reference(path: &Path) -> Result<Vec<ReferenceTag>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = reloc_pdr_core::io::read_text(path)?;
     let mut lines = text.lines();
     let header = lines.next().map(str::trim).unwrap_or("");
     if header != TAG_REFERENCE_HEADER {
@@ -178,6 +178,14 @@ mod tests {
         assert_eq!(tags.len(), 1);
         assert_eq!(tags[0].id, 3);
         assert!((tags[0].corner(2).z - 1.58).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_file_saved_with_a_byte_order_mark_reads() {
+        // As a spreadsheet program writes "CSV UTF-8": the mark before the header.
+        let (_d, p) = write(&format!("\u{feff}{TAG_REFERENCE_HEADER}\n{ROW}\n"));
+        let tags = read_tag_reference(&p).expect("read");
+        assert_eq!(tags.len(), 1);
     }
 
     fn err(text: &str) -> String {
