@@ -187,7 +187,7 @@ pub struct ChainSmoother<const D: usize, U, B> {
 /// Inverse of a symmetric positive-definite matrix through `h = L diag(d) L^T` with a unit
 /// lower `L`; None when a pivot `d_j` is not positive and finite (where a Cholesky
 /// factorisation fails). Each elimination solves with it; with nalgebra's generic `Cholesky`
-/// in its place the fusion of the shared walks took 1.75x as long (docs/ARCHITECTURE.md).
+/// in its place the fusion of the shared walks took 1.6-1.8x as long (docs/ARCHITECTURE.md).
 #[allow(clippy::needless_range_loop)] // triangular index loops, written as the formulas
 fn spd_inverse<const D: usize>(h: &SMatrix<f64, D, D>) -> Option<SMatrix<f64, D, D>> {
     // Factor: d_j = h_jj - sum_k l_jk^2 d_k, l_ij = (h_ij - sum_k l_ik l_jk d_k) / d_j.
