@@ -37,6 +37,15 @@ pub enum Error {
         /// What is wrong.
         message: String,
     },
+    /// A photo does not fit the camera given for it (another aspect ratio: rotated in its
+    /// pixels, or cropped), so the camera's intrinsics cannot be scaled to it.
+    #[error("{path}: {message}")]
+    CameraMismatch {
+        /// The photo concerned.
+        path: PathBuf,
+        /// What does not fit.
+        message: String,
+    },
     /// A configuration value is out of range.
     #[error("config: {0}")]
     Config(String),
@@ -92,7 +101,8 @@ impl Error {
             Error::Io { path, .. }
             | Error::Parse { path, .. }
             | Error::Invalid { path, .. }
-            | Error::Model { path, .. } => Some(path),
+            | Error::Model { path, .. }
+            | Error::CameraMismatch { path, .. } => Some(path),
             Error::Config(_) | Error::OpenCv(_) => None,
         }
     }

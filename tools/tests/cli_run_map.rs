@@ -217,20 +217,35 @@ fn tiny_end_to_end_fused_rmse_bound() {
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&cut_summary).expect("summary"))
             .expect("json");
-    let (jobs, unreadable, cut_localized) = (
-        s["live"]["jobs"].as_u64().expect("jobs"),
-        s["live"]["unreadable"].as_u64().expect("unreadable"),
-        s["live"]["localized"].as_u64().expect("localized"),
+    let count = |k: &str| {
+        s["live"][k]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{k} in {s}"))
+    };
+    let (jobs, unreadable, mismatch, cut_localized) = (
+        count("jobs"),
+        count("unreadable"),
+        count("camera_mismatch"),
+        count("localized"),
     );
-    assert!(unreadable >= 1, "{stderr}");
-    assert!(unreadable + cut_localized <= jobs, "{s}");
+    // The two kinds are counted apart: a truncated frame is unreadable, a rotated one does not
+    // fit the camera.
+    assert!(unreadable >= 1 && mismatch >= 1, "{s}\n{stderr}");
+    assert!(unreadable + mismatch + cut_localized <= jobs, "{s}");
     assert!(cut_localized >= 20, "only {cut_localized} photos localized");
     assert!(
-        stderr.contains(&format!("{unreadable} unreadable")),
+        stderr.contains(&format!(
+            "{unreadable} unreadable, {mismatch} not fitting the camera"
+        )),
         "{stderr}"
     );
     let skipped = stderr.matches("photo skipped").count() as u64;
-    assert_eq!(skipped, unreadable, "{stderr}");
+    assert_eq!(skipped, unreadable + mismatch, "{stderr}");
+    assert_eq!(
+        stderr.matches("another aspect ratio").count() as u64,
+        mismatch,
+        "{stderr}"
+    );
     assert!(
         cut_names.iter().any(|n| stderr.contains(n.as_str())),
         "{stderr}"

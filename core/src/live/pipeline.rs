@@ -140,6 +140,9 @@ pub struct LiveStats {
     /// Photos sent but unreadable (missing, truncated or not an image): skipped with a warning,
     /// as a photo without a pose.
     pub unreadable: usize,
+    /// Photos sent that do not fit their camera (another aspect ratio: rotated in their pixels,
+    /// or cropped): skipped with a warning before any network runs, as a photo without a pose.
+    pub camera_mismatch: usize,
     /// Worker threads.
     pub workers: usize,
     /// Relocalization processing time per photo, ms.
@@ -224,6 +227,7 @@ pub fn run_live<L: PhotoLocalizer + 'static>(
         records: Vec::new(),
         jobs_submitted: 0,
         unreadable: 0,
+        camera_mismatch: 0,
         fusion_stopped: false,
     };
     let photos_total = photos.len();
@@ -267,6 +271,7 @@ pub fn run_live<L: PhotoLocalizer + 'static>(
         fusion,
         mut records,
         unreadable,
+        camera_mismatch,
         ..
     } = run;
     let mut fusion_send = |e: Event| fusion.send(e);
@@ -279,7 +284,7 @@ pub fn run_live<L: PhotoLocalizer + 'static>(
             path,
             format!(
                 "{message} ({} of {photos_total} photos sent, {localized} localized, \
-                 {unreadable} unreadable)",
+                 {unreadable} unreadable, {camera_mismatch} not fitting the camera)",
                 records.len()
             ),
         ),
@@ -299,6 +304,7 @@ pub fn run_live<L: PhotoLocalizer + 'static>(
         jobs: records.len(),
         localized,
         unreadable,
+        camera_mismatch,
         workers,
         latency_ms: Percentiles::of(&latencies),
         queued_ms: Percentiles::of(&queued),
@@ -325,6 +331,7 @@ struct Run {
     records: Vec<JobRecord>,
     jobs_submitted: usize,
     unreadable: usize,
+    camera_mismatch: usize,
     fusion_stopped: bool,
 }
 
@@ -367,11 +374,15 @@ impl Run {
     fn on_result(&mut self, r: JobResult) -> Result<()> {
         let answer = match r.answer {
             Ok(answer) => answer,
-            // An error about the photo file itself (a frame the camera left truncated): the
-            // walk goes on without this fix. Any other error (the networks, the map) stops it.
+            // An error about the photo file itself (a frame the camera left truncated, a photo
+            // the camera does not fit): the walk goes on without this fix. Any other error (the
+            // networks, the map) stops it.
             Err(e) if e.path() == Some(r.job.photo.path.as_path()) => {
                 tracing::warn!("photo skipped (no fix from it): {e}");
-                self.unreadable += 1;
+                match e {
+                    Error::CameraMismatch { .. } => self.camera_mismatch += 1,
+                    _ => self.unreadable += 1,
+                }
                 LocalizeAnswer::default()
             }
             Err(e) => {

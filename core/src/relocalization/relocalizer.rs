@@ -397,8 +397,9 @@ impl Relocalizer {
     /// has another size).
     ///
     /// # Errors
-    /// An unreadable photo, a photo of another aspect ratio than `camera`, networks that are
-    /// not the map's, a failing network or OpenCV call, a bad prior.
+    /// An unreadable photo, [`Error::CameraMismatch`] for a photo of another aspect ratio than
+    /// `camera` (before any network runs), networks that are not the map's, a failing network
+    /// or OpenCV call, a bad prior.
     pub fn localize_photo(
         &self,
         nets: &mut QueryNets,
@@ -409,6 +410,19 @@ impl Relocalizer {
         self.check_nets(nets)?;
         let start = Instant::now();
         let image = GrayImage::load(path)?;
+        // Checked before the networks run: a photo the camera does not fit gives no pose.
+        let (w, h) = (image.width() as u32, image.height() as u32);
+        let camera = camera
+            .scaled_to(w, h)
+            .ok_or_else(|| Error::CameraMismatch {
+                path: path.to_path_buf(),
+                message: format!(
+                    "the photo is {w}x{h} but its camera is {}x{}: another aspect ratio \
+                     (a photo rotated in its pixels, or cropped) does not fit the camera's \
+                     intrinsics; give the photo its own camera (--camera, --intrinsics)",
+                    camera.width, camera.height
+                ),
+            })?;
         let mut features = nets.extractor.extract(&image)?;
         if let Some(n) = self.query_keypoints() {
             // Keypoints come best first: this is the extractor's own top-n.
@@ -422,18 +436,6 @@ impl Relocalizer {
             _ => self.vlad_descriptor(&features)?,
         };
         let global_ms = ms(t);
-        let (w, h) = (image.width() as u32, image.height() as u32);
-        let camera = camera.scaled_to(w, h).ok_or_else(|| {
-            Error::invalid(
-                path,
-                format!(
-                    "the photo is {w}x{h} but its camera is {}x{}: another aspect ratio (a \
-                     photo rotated in its pixels, or cropped) does not fit the camera's \
-                     intrinsics; give the photo its own camera (--camera, --intrinsics)",
-                    camera.width, camera.height
-                ),
-            )
-        })?;
         let mut out = self.localize_described(&features, &global, &camera, prior)?;
         out.times.features_ms = features_ms;
         out.times.global_ms = global_ms;

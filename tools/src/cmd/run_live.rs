@@ -399,7 +399,7 @@ pub fn run_map(
         .or(output.fusion.methods.first());
     eprintln!(
         "run --map: {} steps, {} photos in the stream, {} sent (one per step within {} s), {} \
-         localized, {} unreadable; fixes: {} rejected by the inlier gate (inliers <= {}), {} \
+         localized, {} unreadable, {} not fitting the camera; fixes: {} rejected by the inlier gate (inliers <= {}), {} \
          attached, {} dropped",
         s.steps,
         s.photos,
@@ -407,6 +407,7 @@ pub fn run_map(
         live.photo_tolerance_s,
         s.localized,
         s.unreadable,
+        s.camera_mismatch,
         c.unreliable,
         fusion.min_inliers,
         c.attached,
