@@ -7,7 +7,9 @@ use std::io::Write;
 use std::path::Path;
 
 use super::raw::{RawImu, RawSample, StreamBuilder, TimePolicy};
-use super::text::{as_text, column_count_error, data_lines, parse_fields, read_text, split_fields};
+use super::text::{
+    as_text, column_count_error, data_lines, parse_fields, read_bytes, split_fields,
+};
 use super::ImuSample;
 use crate::io::write_atomic;
 use crate::{Error, Result};
@@ -23,7 +25,7 @@ const COMMENT: char = '#';
 
 /// Reads a canonical IMU CSV into raw streams (accelerometer and gyroscope share `t`).
 pub(super) fn read(path: &Path) -> Result<RawImu> {
-    let bytes = read_text(path)?;
+    let bytes = read_bytes(path)?;
     let text = as_text(&bytes);
     let rows = bytes.len() / BYTES_PER_ROW;
     let mut lines = data_lines(&text, COMMENT);

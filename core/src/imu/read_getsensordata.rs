@@ -18,7 +18,9 @@
 use std::path::Path;
 
 use super::raw::{RawImu, RawSample, StreamBuilder, TimePolicy};
-use super::text::{as_text, column_count_error, data_lines, parse_fields, read_text, split_fields};
+use super::text::{
+    as_text, column_count_error, data_lines, parse_fields, read_bytes, split_fields,
+};
 use crate::{Error, Result};
 
 /// Tag of accelerometer lines.
@@ -58,7 +60,7 @@ const GYRO_COLUMNS: [&str; 7] = [
 
 /// Reads the ACCE and GYRO lines of a GetSensorData logfile.
 pub(super) fn read(path: &Path) -> Result<RawImu> {
-    let bytes = read_text(path)?;
+    let bytes = read_bytes(path)?;
     let text = as_text(&bytes);
     let rows = bytes.len() / BYTES_PER_LINE / 2;
     let mut acc = StreamBuilder::new(path, ACC_COLUMNS[2], TimePolicy::DropDuplicates, rows);

@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use super::raw::{RawImu, RawSample, StreamBuilder, TimePolicy};
-use super::text::{as_text, read_text};
+use super::text::{as_text, read_bytes};
 use crate::io::parse_f64;
 use crate::{Error, Result};
 
@@ -60,7 +60,7 @@ pub(super) fn read(path: &Path) -> Result<RawImu> {
 
 /// Reads one `*-calibrated.txt` file.
 fn read_sensor_file(path: &Path) -> Result<Vec<RawSample>> {
-    let bytes = read_text(path)?;
+    let bytes = read_bytes(path)?;
     let text = as_text(&bytes);
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
     for (number, line) in lines.by_ref().take(HEADER_LINES) {

@@ -13,7 +13,7 @@
 use std::path::Path;
 
 use super::raw::{RawImu, StreamBuilder, TimePolicy};
-use super::text::{as_text, column_count_error, data_lines, read_text, split_fields};
+use super::text::{as_text, column_count_error, data_lines, read_bytes, split_fields};
 use crate::io::parse_f64;
 use crate::{Error, Result};
 
@@ -57,7 +57,7 @@ const OPTIMISATION: Layout = Layout {
 
 /// Reads an Oxford step-counter accelerometer CSV.
 pub(super) fn read(path: &Path) -> Result<RawImu> {
-    let bytes = read_text(path)?;
+    let bytes = read_bytes(path)?;
     let text = as_text(&bytes);
     let mut fields = [""; MAX_COLUMNS];
     let mut lines = data_lines(&text, COMMENT).peekable();

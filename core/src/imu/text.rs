@@ -11,8 +11,8 @@ use std::path::Path;
 use crate::io::{parse_f64, UTF8_BOM};
 use crate::{Error, Result};
 
-/// Reads a whole file (see [`as_text`] for the decoding).
-pub(super) fn read_text(path: &Path) -> Result<Vec<u8>> {
+/// The bytes of a whole file (see [`as_text`] for the decoding).
+pub(super) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| Error::io(path, e))
 }
 
