@@ -186,8 +186,7 @@ pub fn simulation_truth(
         None => 0.0,
     };
     let traj = read_tum(tum)?;
-    let text = std::fs::read_to_string(scenario_json)
-        .map_err(|e| reloc_pdr_core::Error::io(scenario_json, e))?;
+    let text = reloc_pdr_core::io::read_text(scenario_json)?;
     let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| EvalError::Json {
         path: scenario_json.to_path_buf(),
         field: "(file)".into(),

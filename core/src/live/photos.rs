@@ -40,7 +40,7 @@ impl CameraStream {
     /// [`Error::Io`] when unreadable, [`Error::Invalid`] when not the expected JSON or when a
     /// value is not finite (or the rate not positive).
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::io::read_text(path)?;
         let c: CameraStream = serde_json::from_str(&text)
             .map_err(|e| Error::invalid(path, format!("not a camera stream description: {e}")))?;
         if !c.clock_offset_s.is_finite() {
@@ -213,6 +213,14 @@ mod tests {
         .unwrap();
         let (s, cam) = PhotoStream::read_with_camera_json(&csv).unwrap();
         assert!((cam.unwrap().clock_offset_s - 0.035).abs() < 1e-12);
+        assert!((s.photos()[0].t - 1.0).abs() < 1e-9);
+        // A camera.json saved with a byte-order mark reads the same.
+        std::fs::write(
+            dir.path().join("camera.json"),
+            "\u{feff}{\"rate_hz\":3.0,\"clock_offset_s\":0.035}",
+        )
+        .unwrap();
+        let (s, _) = PhotoStream::read_with_camera_json(&csv).unwrap();
         assert!((s.photos()[0].t - 1.0).abs() < 1e-9);
         std::fs::write(&csv, "t,file\n1.0,images/a.png\nx,images/a.png\n").unwrap();
         let e = PhotoStream::read_csv(&csv, 0.0).unwrap_err().to_string();

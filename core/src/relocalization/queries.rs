@@ -139,7 +139,7 @@ pub fn read_query_list(source: &Path, root: Option<&Path>) -> Result<Vec<QuerySp
 /// # Errors
 /// An unreadable file, bad JSON, a missing or non-finite `clock_offset_s`.
 pub fn read_clock_offset(path: &Path) -> Result<f64> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::io::read_text(path)?;
     let v: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| Error::invalid(path, format!("not JSON: {e}")))?;
     v.get("clock_offset_s")
@@ -197,6 +197,9 @@ mod tests {
         )
         .unwrap();
         assert_eq!(read_clock_offset(&d.join("camera.json")).unwrap(), 0.035);
+        // Saved by an editor that writes a byte-order mark.
+        std::fs::write(d.join("camera.json"), "\u{feff}{\"clock_offset_s\":-0.5}").unwrap();
+        assert_eq!(read_clock_offset(&d.join("camera.json")).unwrap(), -0.5);
         std::fs::write(d.join("camera.json"), r#"{"rate_hz":3}"#).unwrap();
         assert!(read_clock_offset(&d.join("camera.json")).is_err());
     }

@@ -10,7 +10,7 @@
 use std::io::BufRead;
 use std::path::Path;
 
-use reloc_pdr_core::io::{open_text, parse_f64};
+use reloc_pdr_core::io::{open_text, parse_f64, read_text};
 use serde_json::Value;
 
 use super::{RefPoint, Reference, ReferenceFormat};
@@ -32,7 +32,7 @@ pub const START_TIME_S: f64 = 0.0;
 /// of `references.txt`; `Invalid` when the number of passes differs from `count`.
 pub fn read_humolire(dir: &Path) -> Result<Reference> {
     let kp_path = dir.join(KEYPOINTS_FILE);
-    let text = std::fs::read_to_string(&kp_path).map_err(|e| EvalError::io(&kp_path, e))?;
+    let text = read_text(&kp_path)?;
     let json: Value = serde_json::from_str(&text).map_err(|e| EvalError::Json {
         path: kp_path.clone(),
         field: "document".into(),
@@ -147,6 +147,11 @@ mod tests {
         );
         assert_eq!((r.points[2].t, r.points[2].x), (7.0, 21.0));
         assert!(!r.is_loop);
+        // keypoints.json saved with a byte-order mark (a spreadsheet or Windows editor).
+        let kp = dir.path().join(KEYPOINTS_FILE);
+        let text = std::fs::read_to_string(&kp).unwrap();
+        std::fs::write(&kp, format!("\u{feff}{text}")).unwrap();
+        assert_eq!(read_humolire(dir.path()).unwrap().points, r.points);
     }
 
     #[test]

@@ -469,7 +469,7 @@ pub const BUILTIN_SCENARIOS: [&str; 4] = ["corridor", "overcast", "night", "tiny
 impl WorldDescription {
     /// Reads and validates a world description file (JSON).
     pub fn from_file(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = reloc_pdr_core::io::read_text(path)?;
         Self::from_json(&text, path)
     }
 
@@ -621,5 +621,20 @@ impl WorldDescription {
             );
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_world_file_saved_with_a_byte_order_mark_reads_as_without() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("world.json");
+        let text = include_str!("../../scenarios/tiny.json");
+        std::fs::write(&path, format!("\u{feff}{text}")).unwrap();
+        let read = WorldDescription::from_file(&path).unwrap();
+        assert_eq!(read, WorldDescription::builtin("tiny").unwrap());
     }
 }
