@@ -456,5 +456,13 @@ mod tests {
         assert!(split_fusion_section("[fusion]\nfix_sigma_m = -1\n").is_err());
         let printed = fusion_section_toml(&f).unwrap();
         assert_eq!(split_fusion_section(&printed).unwrap().0, f);
+        // A config saved with a byte-order mark: the `[fusion]` header on its first line is
+        // still found (the toml parser skips the mark).
+        let (b, _) = split_fusion_section(&format!(
+            "\u{feff}{}",
+            &text[text.find("[fusion]").unwrap()..]
+        ))
+        .unwrap();
+        assert_eq!(b, f);
     }
 }
