@@ -134,8 +134,13 @@ fn read_bytes(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| Error::io(path, e))
 }
 
+/// A text file of the model, without a leading UTF-8 byte-order mark (a file saved from an
+/// editor that writes one would otherwise fail at its first line, a comment).
 fn read_string(path: &Path) -> Result<String> {
-    let bytes = read_bytes(path)?;
+    let mut bytes = read_bytes(path)?;
+    if bytes.starts_with(reloc_pdr_core::io::UTF8_BOM) {
+        bytes.drain(..reloc_pdr_core::io::UTF8_BOM.len());
+    }
     String::from_utf8(bytes).map_err(|e| {
         Error::invalid(
             path,
@@ -292,6 +297,16 @@ mod tests {
         let c = back.images[&1].center();
         let expect = r.images[&1].cam_from_world.inverse() * Point3::origin();
         assert!((c - expect).norm() < 1e-9);
+        // Each file saved again with a byte-order mark (an editor that writes one) reads the same.
+        for f in ["cameras.txt", "images.txt", "points3D.txt"] {
+            let p = dir.path().join(f);
+            let text = std::fs::read_to_string(&p).expect("read");
+            std::fs::write(&p, format!("\u{feff}{text}")).expect("write");
+        }
+        let marked = read_text_model(dir.path()).expect("read with marks");
+        assert_eq!(marked.cameras, back.cameras);
+        assert_eq!(marked.points3d, back.points3d);
+        assert_eq!(marked.images.len(), back.images.len());
     }
 
     #[test]
