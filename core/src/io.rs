@@ -120,12 +120,19 @@ pub fn open_text(path: &Path) -> Result<BufReader<File>> {
 /// Reads a whole UTF-8 text file without a leading byte-order mark (see [`open_text`]).
 ///
 /// # Errors
-/// [`Error::Io`] when the file cannot be read or is not UTF-8.
+/// [`Error::Io`] when the file cannot be read; [`Error::Invalid`] naming the file's first byte
+/// that is not UTF-8.
 pub fn read_text(path: &Path) -> Result<String> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    Ok(match text.strip_prefix('\u{feff}') {
-        Some(rest) => rest.to_owned(),
-        None => text,
+    let mut bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let mark = if bytes.starts_with(UTF8_BOM) {
+        UTF8_BOM.len()
+    } else {
+        0
+    };
+    bytes.drain(..mark);
+    String::from_utf8(bytes).map_err(|e| {
+        let at = mark + e.utf8_error().valid_up_to();
+        Error::invalid(path, format!("byte {at}: not UTF-8 text"))
     })
 }
 
@@ -420,6 +427,10 @@ mod tests {
             assert_eq!(lines.first().map_or("", String::as_str), first);
             assert_eq!(lines.join("\n"), expected.trim_end());
         }
+        // Bytes that are not UTF-8 are named by their offset in the file, mark included.
+        std::fs::write(&p, b"\xef\xbb\xbf12\xff").unwrap();
+        let e = read_text(&p).unwrap_err().to_string();
+        assert!(e.contains("byte 5: not UTF-8 text"), "{e}");
         // Rows of a file saved with a mark (a TUM file from a Windows editor) read.
         std::fs::write(&p, b"\xef\xbb\xbf# t x\n1.5 2\n").unwrap();
         let mut rows = Vec::new();

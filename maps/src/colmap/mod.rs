@@ -32,6 +32,7 @@ mod text_write;
 
 use std::path::{Path, PathBuf};
 
+use reloc_pdr_core::io::read_text;
 use reloc_pdr_core::{Error, Result};
 
 pub use binary_read::{
@@ -134,21 +135,6 @@ fn read_bytes(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| Error::io(path, e))
 }
 
-/// A text file of the model, without a leading UTF-8 byte-order mark (a file saved from an
-/// editor that writes one would otherwise fail at its first line, a comment).
-fn read_string(path: &Path) -> Result<String> {
-    let mut bytes = read_bytes(path)?;
-    if bytes.starts_with(reloc_pdr_core::io::UTF8_BOM) {
-        bytes.drain(..reloc_pdr_core::io::UTF8_BOM.len());
-    }
-    String::from_utf8(bytes).map_err(|e| {
-        Error::invalid(
-            path,
-            format!("byte {}: not UTF-8 text", e.utf8_error().valid_up_to()),
-        )
-    })
-}
-
 /// The rigs and frames files of a model, both or neither.
 fn rig_files(dir: &Path, ext: &str) -> Result<Option<(PathBuf, PathBuf)>> {
     let rigs = dir.join(format!("rigs.{ext}"));
@@ -178,14 +164,14 @@ fn finish(dir: &Path, mut model: Reconstruction) -> Result<Reconstruction> {
 pub fn read_text_model(dir: &Path) -> Result<Reconstruction> {
     let mut model = Reconstruction::default();
     let p = dir.join("cameras.txt");
-    model.cameras = parse_cameras_txt(&p, &read_string(&p)?)?;
+    model.cameras = parse_cameras_txt(&p, &read_text(&p)?)?;
     let p = dir.join("images.txt");
-    model.images = parse_images_txt(&p, &read_string(&p)?)?;
+    model.images = parse_images_txt(&p, &read_text(&p)?)?;
     let p = dir.join("points3D.txt");
-    model.points3d = parse_points3d_txt(&p, &read_string(&p)?)?;
+    model.points3d = parse_points3d_txt(&p, &read_text(&p)?)?;
     if let Some((r, f)) = rig_files(dir, "txt")? {
-        model.rigs = parse_rigs_txt(&r, &read_string(&r)?)?;
-        model.frames = parse_frames_txt(&f, &read_string(&f)?)?;
+        model.rigs = parse_rigs_txt(&r, &read_text(&r)?)?;
+        model.frames = parse_frames_txt(&f, &read_text(&f)?)?;
     }
     finish(dir, model)
 }
