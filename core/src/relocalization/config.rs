@@ -27,7 +27,7 @@ pub struct PnpConfig {
 /// Default [`PnpConfig::max_error_px`]. A looser threshold lets a pose shifted along a long
 /// corridor keep its far points as inliers while the near ones fit a repeated pattern (floor
 /// tiles) one period away: on `corridor` seed 1, 8 px put 33 % of the photos more than 5 m off,
-/// 4 px 21 % (a training figure; see the README).
+/// 4 px 21 % (a training figure; docs/RESULTS.md, "Table I setting").
 pub const PNP_THRESHOLD_PX: f64 = 4.0;
 
 /// Default [`RelocConfig::max_cluster`]: the paper allows up to 20 images per cluster; 10 (the
@@ -48,7 +48,7 @@ pub const MAX_CLUSTER: usize = 10;
 /// image is another chance of that. On corridor seed 1 with `--prior` (a training figure) 6
 /// instead of 10 raised the median inliers of a fix from 107 to 166, so the early stop is
 /// reached and 1.9 clusters are no longer tried per photo; latency 169 -> 109 ms median, no fix
-/// more than 0.5 m off (6 before). See the README for overcast, night and `tiny`.
+/// more than 0.5 m off (6 before). docs/RESULTS.md has overcast, night and `tiny`.
 pub const PRIOR_MAX_CLUSTER: usize = 6;
 
 /// Default [`RelocConfig::ambiguity_m`]: further apart than this, two 3-D points matched by one
