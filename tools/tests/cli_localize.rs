@@ -16,6 +16,7 @@ fn missing_map_and_bad_results_are_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("poses.txt");
     std::fs::create_dir(dir.path().join("imgs")).unwrap();
+    std::fs::write(dir.path().join("imgs/a.png"), b"x").unwrap();
     let res = dir.path().join("r.txt");
     std::fs::write(&res, "a.png 1 0 0 0 1 2 x\n").unwrap();
     let o = bin()
@@ -51,6 +52,26 @@ fn missing_map_and_bad_results_are_clear_errors() {
         );
         assert!(!out.exists());
     }
+
+    // A photo listed but missing is named by its line before the map or any photo is read
+    // (the map here does not exist either).
+    let list = dir.path().join("images.csv");
+    std::fs::write(&list, "t,file\n0.5,imgs/a.png\n1.0,imgs/b.png\n").unwrap();
+    let o = bin()
+        .args(["localize", "--map"])
+        .arg(dir.path().join("nope.db"))
+        .arg("--images")
+        .arg(&list)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("images.csv:3") && err.contains("`imgs/b.png`"),
+        "{err}"
+    );
+    assert!(!out.exists());
 }
 
 #[test]

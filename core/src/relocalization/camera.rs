@@ -196,11 +196,11 @@ impl QueryCamera {
 }
 
 /// Reads hloc's `queries_with_intrinsics.txt`: one `name MODEL W H PARAMS...` per line
-/// (`#` comments and blank lines skipped).
+/// (`#` comments and blank lines skipped), each with its line number.
 ///
 /// # Errors
 /// [`Error::Io`] when unreadable, [`Error::Parse`] naming the line and field.
-pub fn read_queries_with_intrinsics(path: &Path) -> Result<Vec<(String, QueryCamera)>> {
+pub fn read_queries_with_intrinsics(path: &Path) -> Result<Vec<(usize, String, QueryCamera)>> {
     let mut out = Vec::new();
     for_each_text_row(path, |line, parts| {
         if parts.len() < 5 {
@@ -213,7 +213,7 @@ pub fn read_queries_with_intrinsics(path: &Path) -> Result<Vec<(String, QueryCam
         }
         let cam = QueryCamera::from_fields(&parts[1..])
             .map_err(|m| Error::parse(path, line, "camera", m))?;
-        out.push((parts[0].to_string(), cam));
+        out.push((line, parts[0].to_string(), cam));
         Ok(())
     })?;
     if out.is_empty() {
@@ -276,8 +276,8 @@ mod tests {
             msg.contains("q.txt:3") && msg.contains("not a number"),
             "{msg}"
         );
-        std::fs::write(&p, "a.png SIMPLE_PINHOLE 640 480 500 320 240\n").unwrap();
+        std::fs::write(&p, "\na.png SIMPLE_PINHOLE 640 480 500 320 240\n").unwrap();
         let q = read_queries_with_intrinsics(&p).unwrap();
-        assert_eq!(q[0].0, "a.png");
+        assert_eq!((q[0].0, q[0].1.as_str()), (2, "a.png"));
     }
 }

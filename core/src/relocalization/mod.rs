@@ -32,6 +32,6 @@ pub use config::{AliasingCheck, PnpConfig, RelocConfig};
 pub use map::{features_from_parts, DbImage, FeatureModelId, GlobalSource, LocalizationMap};
 pub use pnp::{solve_pnp, PnpPose};
 pub use prior::{CentreIndex, PositionPrior};
-pub use queries::{read_clock_offset, read_query_list, QuerySpec};
+pub use queries::{check_photos_exist, read_clock_offset, read_query_list, QuerySpec};
 pub use relocalizer::{ClusterTrial, QueryNets, QueryOutcome, QueryPose, Relocalizer, StageTimes};
 pub use results::{read_results, write_results, LocalizedImage};

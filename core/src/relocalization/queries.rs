@@ -2,11 +2,10 @@
 //! clock; `camera.json` beside it gives `clock_offset_s`, IMU time = `t − clock_offset_s`), or
 //! an hloc list (`name` per line, or `queries_with_intrinsics.txt`: `name MODEL W H PARAMS...`).
 
-use std::io::BufRead;
 use std::path::{Path, PathBuf};
 
 use super::camera::{read_queries_with_intrinsics, QueryCamera};
-use crate::io::{csv_with_header, numbered_records, parse_f64};
+use crate::io::{csv_with_header, for_each_text_row, numbered_records, parse_f64};
 use crate::{Error, Result};
 
 /// One query photo.
@@ -20,6 +19,8 @@ pub struct QuerySpec {
     pub t: Option<f64>,
     /// Its own intrinsics (`queries_with_intrinsics.txt` only).
     pub camera: Option<QueryCamera>,
+    /// The line of the list that names it (lists only, not a folder).
+    pub line: Option<usize>,
 }
 
 fn is_image(p: &Path) -> bool {
@@ -56,6 +57,7 @@ pub fn read_query_list(source: &Path, root: Option<&Path>) -> Result<Vec<QuerySp
                 path: p,
                 t: None,
                 camera: None,
+                line: None,
             })
             .collect());
     }
@@ -89,41 +91,39 @@ pub fn read_query_list(source: &Path, root: Option<&Path>) -> Result<Vec<QuerySp
                 name,
                 t: Some(t),
                 camera: None,
+                line: Some(line),
             });
         }
         out
     } else {
         // One name per line, or hloc's queries_with_intrinsics.
-        let reader = crate::io::open_text(source)?;
-        let mut with_intrinsics = false;
         let mut names = Vec::new();
-        for line in reader.lines() {
-            let line = line.map_err(|e| Error::io(source, e))?;
-            let text = line.trim();
-            if text.is_empty() || text.starts_with('#') {
-                continue;
-            }
-            with_intrinsics |= text.split_whitespace().count() > 1;
-            names.push(text.to_string());
-        }
+        let mut with_intrinsics = false;
+        for_each_text_row(source, |line, fields| {
+            with_intrinsics |= fields.len() > 1;
+            names.push((line, fields[0].to_string()));
+            Ok(())
+        })?;
         if with_intrinsics {
             read_queries_with_intrinsics(source)?
                 .into_iter()
-                .map(|(name, cam)| QuerySpec {
+                .map(|(line, name, cam)| QuerySpec {
                     path: base.join(&name),
                     name,
                     t: None,
                     camera: Some(cam),
+                    line: Some(line),
                 })
                 .collect()
         } else {
             names
                 .into_iter()
-                .map(|name| QuerySpec {
+                .map(|(line, name)| QuerySpec {
                     path: base.join(&name),
                     name,
                     t: None,
                     camera: None,
+                    line: Some(line),
                 })
                 .collect()
         }
@@ -132,6 +132,33 @@ pub fn read_query_list(source: &Path, root: Option<&Path>) -> Result<Vec<QuerySp
         return Err(Error::invalid(source, "no queries listed"));
     }
     Ok(out)
+}
+
+/// Checks that every photo of `list` (read from `source`) is a file, so that a batch stops
+/// before any work rather than at the first missing photo.
+///
+/// # Errors
+/// The first missing photo: [`Error::Parse`] naming the list's line, or [`Error::Invalid`]
+/// naming the photo for a folder; the message counts the others missing.
+pub fn check_photos_exist(list: &[QuerySpec], source: &Path) -> Result<()> {
+    let mut missing = list.iter().filter(|q| !q.path.is_file());
+    let Some(first) = missing.next() else {
+        return Ok(());
+    };
+    let others = match missing.count() {
+        0 => String::new(),
+        1 => "; 1 other listed photo is missing too".to_string(),
+        n => format!("; {n} other listed photos are missing too"),
+    };
+    let message = format!(
+        "`{}` is not a file ({}){others}",
+        first.name,
+        first.path.display()
+    );
+    Err(match first.line {
+        Some(line) => Error::parse(source, line, "file", message),
+        None => Error::invalid(&first.path, message),
+    })
 }
 
 /// `clock_offset_s` of a `camera.json` (`simulate`'s `query/camera.json`).
@@ -202,5 +229,40 @@ mod tests {
         assert_eq!(read_clock_offset(&d.join("camera.json")).unwrap(), -0.5);
         std::fs::write(d.join("camera.json"), r#"{"rate_hz":3}"#).unwrap();
         assert!(read_clock_offset(&d.join("camera.json")).is_err());
+    }
+
+    #[test]
+    fn a_missing_photo_is_named_by_the_line_that_lists_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        std::fs::create_dir(d.join("images")).unwrap();
+        std::fs::write(d.join("images/a.png"), b"x").unwrap();
+        std::fs::write(
+            d.join("images.csv"),
+            "t,file\n1.0,images/a.png\n2.0,images/gone.png\n3.0,images/a.png\n4.0,images/b.png\n",
+        )
+        .unwrap();
+        let csv = d.join("images.csv");
+        let list = read_query_list(&csv, None).unwrap();
+        assert_eq!(list[1].line, Some(3));
+        let msg = check_photos_exist(&list, &csv).unwrap_err().to_string();
+        assert!(
+            msg.contains("images.csv:3")
+                && msg.contains("`images/gone.png`")
+                && msg.contains("1 other listed photo is missing"),
+            "{msg}"
+        );
+        // Lines count the comments and blank lines of a plain list.
+        let txt = d.join("list.txt");
+        std::fs::write(&txt, "# queries\n\nimages/a.png\nimages/b.png\n").unwrap();
+        let list = read_query_list(&txt, None).unwrap();
+        let msg = check_photos_exist(&list, &txt).unwrap_err().to_string();
+        assert!(
+            msg.contains("list.txt:4") && !msg.contains("other"),
+            "{msg}"
+        );
+        std::fs::write(d.join("images/b.png"), b"x").unwrap();
+        check_photos_exist(&read_query_list(&txt, None).unwrap(), &txt).unwrap();
+        check_photos_exist(&read_query_list(&csv, None).unwrap()[..1], &csv).unwrap();
     }
 }

@@ -12,8 +12,9 @@ use reloc_pdr_core::features::runtime::intra_threads_per_worker;
 use reloc_pdr_core::features::ExtractorConfig;
 use reloc_pdr_core::fusion::observations::write_observations;
 use reloc_pdr_core::relocalization::{
-    localize_all, median_p90, read_clock_offset, read_query_list, write_log, write_results,
-    BatchQuery, LocalizedImage, PnpConfig, PositionPrior, QueryCamera, RelocConfig, Relocalizer,
+    check_photos_exist, localize_all, median_p90, read_clock_offset, read_query_list, write_log,
+    write_results, BatchQuery, LocalizedImage, PnpConfig, PositionPrior, QueryCamera, RelocConfig,
+    Relocalizer,
 };
 use reloc_pdr_core::retrieval::GlobalNetConfig;
 use reloc_pdr_core::trajectory::read_tum;
@@ -191,6 +192,10 @@ fn log_path(out: &Path) -> PathBuf {
 
 /// Runs the command.
 pub fn execute(args: Args) -> anyhow::Result<()> {
+    // The list first: a missing photo is named before the map and the networks load.
+    let list = read_query_list(&args.images, args.image_root.as_deref())?;
+    let list: Vec<_> = list.into_iter().step_by(args.every).collect();
+    check_photos_exist(&list, &args.images)?;
     let map = Map::open(&args.map)?;
     let lmap = map
         .localization_map()
@@ -226,8 +231,6 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         args.matcher_model.as_deref(),
     )?;
 
-    let list = read_query_list(&args.images, args.image_root.as_deref())?;
-    let list: Vec<_> = list.into_iter().step_by(args.every).collect();
     let all_camera = args.camera;
     let per_image = match &args.intrinsics {
         Some(p) => Some(reloc_pdr_core::relocalization::read_queries_with_intrinsics(p)?),
@@ -251,8 +254,8 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
             c
         } else if let Some(pi) = &per_image {
             pi.iter()
-                .find(|(n, _)| *n == spec.name)
-                .map(|(_, c)| *c)
+                .find(|(_, n, _)| *n == spec.name)
+                .map(|(_, _, c)| *c)
                 .with_context(|| format!("{} is not in --intrinsics", spec.name))?
         } else if let Some(c) = all_camera.or(map_camera) {
             c
