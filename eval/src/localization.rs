@@ -96,6 +96,19 @@ pub fn pose_errors(
         .collect()
 }
 
+/// The names of `results` that have no ground truth, in results order: spelt otherwise than
+/// in the truth (another folder prefix), or photos the truth does not hold.
+pub fn names_without_truth<'a>(
+    results: &'a [LocalizedImage],
+    truth: &HashMap<String, Isometry3<f64>>,
+) -> Vec<&'a str> {
+    results
+        .iter()
+        .filter(|r| !truth.contains_key(&r.name))
+        .map(|r| r.name.as_str())
+        .collect()
+}
+
 /// Recall over `queries` queries (every query with ground truth, localized or not).
 pub fn recall(errors: Vec<PoseError>, queries: usize) -> RecallReport {
     let n = queries.max(1) as f64;
@@ -310,6 +323,7 @@ mod tests {
         ];
         let e = pose_errors(&res, &truth, None);
         assert_eq!(e.len(), 3);
+        assert_eq!(names_without_truth(&res, &truth), ["x"]);
         assert!((e[1].position_m - 0.4).abs() < 1e-9);
         assert!((e[1].rotation_deg - 0.06f64.to_degrees()).abs() < 1e-6);
         let r = recall(e, truth.len());

@@ -75,6 +75,78 @@ fn missing_map_and_bad_results_are_clear_errors() {
 }
 
 #[test]
+fn results_named_unlike_the_truth_are_refused_not_counted_as_lost() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("model");
+    std::fs::create_dir(&model).unwrap();
+    std::fs::write(
+        model.join("cameras.txt"),
+        "1 PINHOLE 640 480 500 500 320 240\n",
+    )
+    .unwrap();
+    std::fs::write(
+        model.join("images.txt"),
+        "1 1 0 0 0 0 0 0 1 db/a.png\n\n2 1 0 0 0 1 0 0 1 db/b.png\n\n",
+    )
+    .unwrap();
+    std::fs::write(model.join("points3D.txt"), "").unwrap();
+    let eval = |results: &str| {
+        let res = dir.path().join("poses.txt");
+        std::fs::write(&res, results).unwrap();
+        bin()
+            .args(["eval-loc", "--results"])
+            .arg(&res)
+            .arg("--colmap")
+            .arg(&model)
+            .output()
+            .unwrap()
+    };
+    // Names relative to another folder: nothing would match, which is not "0 % recall".
+    let o = eval("a.png 1 0 0 0 0 0 0\nb.png 1 0 0 0 -1 0 0\n");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success()
+            && err.contains("none of its 2 image names")
+            && err.contains("`a.png`")
+            && err.contains("`db/a.png`"),
+        "{err}"
+    );
+    // One of two without truth: counted out, with a warning; the other is scored.
+    let o = eval("db/a.png 1 0 0 0 0 0 0\nb.png 1 0 0 0 -1 0 0\n");
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("1 of 2 results have no ground truth") && err.contains("`b.png`"),
+        "{err}"
+    );
+    assert!(
+        out.contains("1 of 1 queries localized; median error 0.000"),
+        "{out}"
+    );
+    // With `localize`'s log beside the results, its queries that have truth are the
+    // denominator (here db/b.png was given and not localized; x.png has no truth).
+    std::fs::write(
+        dir.path().join("poses_log.csv"),
+        "name,inliers\ndb/a.png,90\ndb/b.png,3\nx.png,80\n",
+    )
+    .unwrap();
+    let o = eval("db/a.png 1 0 0 0 0 0 0\n");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("1 of 2 queries localized"), "{out}");
+    std::fs::remove_file(dir.path().join("poses_log.csv")).unwrap();
+    // Nothing localized: no median to give.
+    let o = eval("");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && out.contains("median error n/a"),
+        "{out}"
+    );
+}
+
+#[test]
 fn scenario_recall_bound() {
     let (Some(scn), Some(map)) = (
         std::env::var_os("RELOC_PDR_LOC_SCENARIO").map(PathBuf::from),

@@ -2,13 +2,15 @@
 //! (`reloc_pdr_eval::localization`) at (0.25 m, 2°), (0.5 m, 5°), (5 m, 10°), and the
 //! wrong-place count (localized more than 5 m off).
 
+use std::collections::{HashMap, HashSet};
 use std::path::PathBuf;
 
 use anyhow::bail;
 
 use reloc_pdr_core::relocalization::read_results;
 use reloc_pdr_eval::localization::{
-    colmap_truth, map_to_world, pose_errors, recall, simulation_truth, WRONG_PLACE_M,
+    colmap_truth, map_to_world, names_without_truth, pose_errors, recall, simulation_truth,
+    WRONG_PLACE_M,
 };
 use reloc_pdr_maps::store::Map;
 
@@ -80,37 +82,41 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         }
         _ => bail!("give --scenario DIR or --colmap MODEL"),
     };
-    let n = if args.scenario.is_some() {
-        // Every listed photo with truth counts, localized or not; the results file only has
-        // the localized ones, so the denominator is the queries that `localize` was given:
-        // its log beside the results.
-        let log = args.results.with_file_name(format!(
-            "{}_log.csv",
-            args.results
-                .file_stem()
-                .map_or_else(|| "poses".into(), |s| s.to_string_lossy().into_owned())
-        ));
-        count_log_rows(&log).unwrap_or(truth.len())
+    let missing = names_without_truth(&results, &truth);
+    let example = truth.keys().min().map_or("none", String::as_str);
+    check_names(&args, results.len(), &missing, example)?;
+    // Every query with truth counts, localized or not. The results file only has the
+    // localized ones, so the denominator is the queries `localize` was given (its log beside
+    // the results) that have truth; without a log, every photo of a scenario, or the results
+    // of a COLMAP model that have truth.
+    let log = args.results.with_file_name(format!(
+        "{}_log.csv",
+        args.results
+            .file_stem()
+            .map_or_else(|| "poses".into(), |s| s.to_string_lossy().into_owned())
+    ));
+    let n = count_log_queries(&log, &truth).unwrap_or(if args.scenario.is_some() {
+        truth.len()
     } else {
-        count_log_rows(&args.results.with_file_name(format!(
-            "{}_log.csv",
-            args.results
-                .file_stem()
-                .map_or_else(|| "poses".into(), |s| s.to_string_lossy().into_owned())
-        )))
-        .unwrap_or(results.len())
-    };
+        results.len() - missing.len()
+    });
     let errors = pose_errors(&results, &truth, align.as_ref());
     let report = recall(errors, n);
     let unitless = args.colmap.is_some() && !map.as_ref().is_some_and(|m| m.meta().scale_known);
     let unit = if unitless { "units" } else { "m" };
     println!(
-        "{}: {} of {} queries localized; median error {:.3} {unit}, {:.2} deg",
+        "{}: {} of {} queries localized; median error {}",
         args.results.display(),
         report.localized,
         report.queries,
-        report.median_position_m,
-        report.median_rotation_deg
+        if report.localized == 0 {
+            "n/a".to_string()
+        } else {
+            format!(
+                "{:.3} {unit}, {:.2} deg",
+                report.median_position_m, report.median_rotation_deg
+            )
+        }
     );
     if unitless {
         println!(
@@ -145,13 +151,53 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Rows of a `localize` log (queries given), when the log exists.
-fn count_log_rows(path: &std::path::Path) -> Option<usize> {
+/// Results are matched to the truth by name. `missing` are the names of the `results` results
+/// without truth, `example` a name of the truth: when no name has truth (names relative to
+/// another folder, the wrong scenario) it is an error, when some have none a warning.
+fn check_names(args: &Args, results: usize, missing: &[&str], example: &str) -> anyhow::Result<()> {
+    let Some(first) = missing.first() else {
+        return Ok(());
+    };
+    let (source, hint) = match (&args.scenario, &args.colmap) {
+        (Some(dir), _) => (
+            dir.join("query/images.csv"),
+            "`localize --images` with the scenario's images.csv, not its folder",
+        ),
+        (_, dir) => (
+            dir.clone().unwrap_or_default(),
+            "the model's image names: `localize --images LIST --image-root` its image folder",
+        ),
+    };
+    if missing.len() == results {
+        bail!(
+            "{}: none of its {} image names has ground truth in {} (results name `{first}`, \
+             the truth e.g. `{example}`): names must be spelt as in the truth, relative to the \
+             same folder ({hint})",
+            args.results.display(),
+            results,
+            source.display()
+        );
+    }
+    tracing::warn!(
+        "{}: {} of {} results have no ground truth in {} and are not counted (first: `{first}`)",
+        args.results.display(),
+        missing.len(),
+        results,
+        source.display()
+    );
+    Ok(())
+}
+
+/// The queries of a `localize` log (its rows) that have truth, when the log exists; the log
+/// writes a `,` of a name as `_`.
+fn count_log_queries<T>(path: &std::path::Path, truth: &HashMap<String, T>) -> Option<usize> {
     let text = std::fs::read_to_string(path).ok()?;
+    let names: HashSet<String> = truth.keys().map(|n| n.replace(',', "_")).collect();
     Some(
         text.lines()
             .skip(1)
-            .filter(|l| !l.trim().is_empty())
+            .filter_map(|l| l.split(',').next())
+            .filter(|name| names.contains(*name))
             .count(),
     )
 }
