@@ -72,6 +72,32 @@ fn missing_map_and_bad_results_are_clear_errors() {
         "{err}"
     );
     assert!(!out.exists());
+
+    // A prior whose times miss every photo (another walk or clock) would silently localize
+    // without it: refused, with both spans, before the map is read.
+    std::fs::write(&list, "t,file\n0.5,imgs/a.png\n1.0,imgs/a.png\n").unwrap();
+    let prior = dir.path().join("prior.tum");
+    std::fs::write(&prior, "100 0 0 0 0 0 0 1\n101 1 0 0 0 0 0 1\n").unwrap();
+    let o = bin()
+        .args(["localize", "--map"])
+        .arg(dir.path().join("nope.db"))
+        .arg("--images")
+        .arg(&list)
+        .arg("--prior")
+        .arg(&prior)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success()
+            && err.contains("no photo falls in its time span")
+            && err.contains("100.000..101.000 s")
+            && err.contains("0.500..1.000 s"),
+        "{err}"
+    );
+    assert!(!out.exists());
 }
 
 #[test]

@@ -13,11 +13,11 @@ use reloc_pdr_core::features::ExtractorConfig;
 use reloc_pdr_core::fusion::observations::write_observations;
 use reloc_pdr_core::relocalization::{
     check_photos_exist, localize_all, median_p90, read_clock_offset, read_query_list, write_log,
-    write_results, BatchQuery, LocalizedImage, PnpConfig, PositionPrior, QueryCamera, RelocConfig,
-    Relocalizer,
+    write_results, BatchQuery, LocalizedImage, PnpConfig, PositionPrior, QueryCamera, QuerySpec,
+    RelocConfig, Relocalizer,
 };
 use reloc_pdr_core::retrieval::GlobalNetConfig;
-use reloc_pdr_core::trajectory::read_tum;
+use reloc_pdr_core::trajectory::{read_tum, TumPose};
 use reloc_pdr_eval::localization::interpolate;
 use reloc_pdr_maps::store::{query_camera, Map};
 
@@ -59,7 +59,8 @@ pub struct Args {
     #[arg(long)]
     camera_json: Option<PathBuf>,
     /// Position prior from a TUM trajectory in the map frame (e.g. a fused run), read at each
-    /// photo's IMU time: retrieval only among database images within --prior-radius.
+    /// photo's IMU time: retrieval only among database images within --prior-radius. A photo
+    /// outside its time span goes without (a warning); none inside it is an error.
     #[arg(long)]
     prior: Option<PathBuf>,
     /// Radius of the prior, metres.
@@ -183,6 +184,49 @@ pub struct Args {
     matcher_model: Option<PathBuf>,
 }
 
+/// A prior must cover the photos' times (IMU clock: list time − `offset`): none covered is an
+/// error (another walk, another clock), some a warning (those photos go without a prior).
+fn check_prior_span(
+    path: &Path,
+    prior: &[TumPose],
+    list: &[QuerySpec],
+    offset: f64,
+) -> anyhow::Result<()> {
+    let (Some(first), Some(last)) = (prior.first(), prior.last()) else {
+        return Ok(());
+    };
+    let times: Vec<f64> = list
+        .iter()
+        .filter_map(|q| q.t)
+        .map(|t| t - offset)
+        .collect();
+    let outside = times.iter().filter(|&&t| t < first.t || t > last.t).count();
+    if outside == 0 {
+        return Ok(());
+    }
+    let (lo, hi) = times
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| {
+            (a.min(t), b.max(t))
+        });
+    let span = format!(
+        "it spans {:.3}..{:.3} s, the photos {lo:.3}..{hi:.3} s (IMU clock: list time - clock offset {offset} s)",
+        first.t, last.t
+    );
+    if outside == times.len() {
+        bail!(
+            "--prior {}: no photo falls in its time span: {span}",
+            path.display()
+        );
+    }
+    tracing::warn!(
+        "--prior {}: {outside} of {} photos fall outside its time span and go without a prior: {span}",
+        path.display(),
+        times.len()
+    );
+    Ok(())
+}
+
 fn log_path(out: &Path) -> PathBuf {
     let stem = out
         .file_stem()
@@ -192,10 +236,34 @@ fn log_path(out: &Path) -> PathBuf {
 
 /// Runs the command.
 pub fn execute(args: Args) -> anyhow::Result<()> {
-    // The list first: a missing photo is named before the map and the networks load.
+    // The inputs first: a missing photo or a prior that misses the walk is named before the
+    // map and the networks load.
     let list = read_query_list(&args.images, args.image_root.as_deref())?;
     let list: Vec<_> = list.into_iter().step_by(args.every).collect();
     check_photos_exist(&list, &args.images)?;
+    let per_image = match &args.intrinsics {
+        Some(p) => Some(reloc_pdr_core::relocalization::read_queries_with_intrinsics(p)?),
+        None => None,
+    };
+    let has_times = list.iter().all(|q| q.t.is_some());
+    let offset = match (&args.camera_json, args.images.with_file_name("camera.json")) {
+        (Some(p), _) => read_clock_offset(p)?,
+        (None, beside) if has_times && beside.is_file() => read_clock_offset(&beside)?,
+        _ => 0.0,
+    };
+    if (args.observations.is_some() || args.prior.is_some()) && !has_times {
+        bail!(
+            "--observations and --prior need photo times: give --images as an images.csv (t,file)"
+        );
+    }
+    let prior_traj = match &args.prior {
+        Some(path) => {
+            let traj = read_tum(path)?;
+            check_prior_span(path, &traj, &list, offset)?;
+            Some(traj)
+        }
+        None => None,
+    };
     let map = Map::open(&args.map)?;
     let lmap = map
         .localization_map()
@@ -232,22 +300,6 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     )?;
 
     let all_camera = args.camera;
-    let per_image = match &args.intrinsics {
-        Some(p) => Some(reloc_pdr_core::relocalization::read_queries_with_intrinsics(p)?),
-        None => None,
-    };
-    let has_times = list.iter().all(|q| q.t.is_some());
-    let offset = match (&args.camera_json, args.images.with_file_name("camera.json")) {
-        (Some(p), _) => read_clock_offset(p)?,
-        (None, beside) if has_times && beside.is_file() => read_clock_offset(&beside)?,
-        _ => 0.0,
-    };
-    if (args.observations.is_some() || args.prior.is_some()) && !has_times {
-        bail!(
-            "--observations and --prior need photo times: give --images as an images.csv (t,file)"
-        );
-    }
-    let prior_traj = args.prior.as_deref().map(read_tum).transpose()?;
     let mut queries = Vec::with_capacity(list.len());
     for spec in list {
         let camera = if let Some(c) = spec.camera {
