@@ -184,7 +184,7 @@ fn tiny_end_to_end_fused_rmse_bound() {
     for f in ["images.csv", "camera.json", "imu.csv"] {
         std::fs::copy(sc.join("query").join(f), cut.join(f)).expect("copy");
     }
-    let mut cut_names = Vec::new();
+    let (mut cut_names, mut rotated_names) = (Vec::new(), Vec::new());
     for (i, e) in std::fs::read_dir(sc.join("query/images"))
         .expect("ls")
         .enumerate()
@@ -201,6 +201,12 @@ fn tiny_end_to_end_fused_rmse_bound() {
                     .into_owned(),
             );
         } else if i % 10 == 5 {
+            rotated_names.push(
+                dst.file_name()
+                    .expect("name")
+                    .to_string_lossy()
+                    .into_owned(),
+            );
             image::open(&src)
                 .expect("decode")
                 .rotate90()
@@ -254,6 +260,114 @@ fn tiny_end_to_end_fused_rmse_bound() {
         stderr.contains("another aspect ratio") && stderr.contains("240x320"),
         "{stderr}"
     );
+
+    // `localize` on the same photos skips the same two kinds, names them, logs them and
+    // localizes the rest; a list of only such photos is an error with no output.
+    let pick = |names: &[String], n: usize| -> Vec<String> {
+        names
+            .iter()
+            .take(n)
+            .map(|f| format!("images/{f}"))
+            .collect()
+    };
+    let all_rows = std::fs::read_to_string(cut.join("images.csv")).expect("csv");
+    let row_of = |file: &str| {
+        all_rows
+            .lines()
+            .find(|l| l.ends_with(&format!(",{file}")))
+            .unwrap_or_else(|| panic!("{file} not in images.csv"))
+            .to_owned()
+    };
+    let bad: Vec<String> = [pick(&cut_names, 2), pick(&rotated_names, 1)].concat();
+    let damaged = |f: &str| {
+        cut_names
+            .iter()
+            .chain(&rotated_names)
+            .any(|n| f == format!("images/{n}"))
+    };
+    let good: Vec<String> = all_rows
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').nth(1))
+        .filter(|f| !damaged(f))
+        .take(3)
+        .map(str::to_owned)
+        .collect();
+    let mut rows: Vec<String> = bad.iter().chain(&good).map(|f| row_of(f)).collect();
+    rows.sort_by(|a, b| {
+        let t = |r: &str| {
+            r.split(',')
+                .next()
+                .and_then(|t| t.parse::<f64>().ok())
+                .unwrap_or(0.0)
+        };
+        t(a).total_cmp(&t(b))
+    });
+    let list = cut.join("mixed.csv");
+    std::fs::write(&list, format!("t,file\n{}\n", rows.join("\n"))).expect("write");
+    let poses = cut.join("mixed_poses.txt");
+    let o = run(&[
+        "localize",
+        "--map",
+        p(&map),
+        "--images",
+        p(&list),
+        "--out",
+        p(&poses),
+    ]);
+    ok(&o, "localize with unreadable and rotated photos");
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert!(
+        out.contains("2 unreadable, 1 not fitting the camera"),
+        "{out}"
+    );
+    assert_eq!(err.matches("photo skipped").count(), 3, "{err}");
+    let log = std::fs::read_to_string(cut.join("mixed_poses_log.csv")).expect("log");
+    let skipped_col = |l: &str| l.rsplit(',').next().unwrap_or("").to_owned();
+    assert!(
+        log.lines().next().is_some_and(|h| h.ends_with(",skipped")),
+        "{log}"
+    );
+    for f in &bad {
+        let row = log
+            .lines()
+            .find(|l| l.starts_with(f.as_str()))
+            .expect("logged");
+        let want = if pick(&cut_names, 2).contains(f) {
+            "unreadable"
+        } else {
+            "camera_mismatch"
+        };
+        assert_eq!(skipped_col(row), want, "{row}");
+    }
+    let poses_text = std::fs::read_to_string(&poses).expect("poses");
+    assert!(
+        bad.iter().all(|f| !poses_text.contains(f.as_str())),
+        "{poses_text}"
+    );
+    assert!(poses_text.lines().count() >= 2, "{poses_text}");
+    let only_bad = cut.join("bad.csv");
+    let bad_rows: Vec<String> = bad.iter().map(|f| row_of(f)).collect();
+    std::fs::write(&only_bad, format!("t,file\n{}\n", bad_rows.join("\n"))).expect("write");
+    let none = cut.join("bad_poses.txt");
+    let o = run(&[
+        "localize",
+        "--map",
+        p(&map),
+        "--images",
+        p(&only_bad),
+        "--out",
+        p(&none),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("none of its 3 photos could be used"),
+        "{err}"
+    );
+    assert!(!none.exists());
 
     // No photo near any step (a zero tolerance): the error says what the photos gave.
     let none = dir.path().join("none.csv");

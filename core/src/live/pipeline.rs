@@ -19,6 +19,7 @@ use super::sequencer::Sequencer;
 use crate::fusion::{Event, Fix, FusionConfig, FusionOutput, Method};
 use crate::imu::ImuRecording;
 use crate::pdr::{Pdr, PdrConfig};
+use crate::relocalization::PhotoSkipped;
 use crate::{Error, Result};
 
 /// Tunables of the live pipeline.
@@ -377,20 +378,22 @@ impl Run {
             // An error about the photo file itself (a frame the camera left truncated, a photo
             // the camera does not fit): the walk goes on without this fix. Any other error (the
             // networks, the map) stops it.
-            Err(e) if e.path() == Some(r.job.photo.path.as_path()) => {
-                tracing::warn!("photo skipped (no fix from it): {e}");
-                match e {
-                    Error::CameraMismatch { .. } => self.camera_mismatch += 1,
-                    _ => self.unreadable += 1,
+            Err(e) => match PhotoSkipped::of(&e, &r.job.photo.path) {
+                Some(kind) => {
+                    tracing::warn!("photo skipped (no fix from it): {e}");
+                    match kind {
+                        PhotoSkipped::CameraMismatch => self.camera_mismatch += 1,
+                        PhotoSkipped::Unreadable => self.unreadable += 1,
+                    }
+                    LocalizeAnswer::default()
                 }
-                LocalizeAnswer::default()
-            }
-            Err(e) => {
-                return Err(Error::invalid(
-                    &r.job.photo.path,
-                    format!("relocalization failed: {e}"),
-                ))
-            }
+                None => {
+                    return Err(Error::invalid(
+                        &r.job.photo.path,
+                        format!("relocalization failed: {e}"),
+                    ))
+                }
+            },
         };
         // Raw here; `fix` of the record is set as released once every step is known.
         let fix = answer.pose.map(|p| p.to_fix(r.job.photo.t));

@@ -9,7 +9,7 @@ use std::sync::Mutex;
 use super::camera::QueryCamera;
 use super::prior::PositionPrior;
 use super::queries::QuerySpec;
-use super::relocalizer::{QueryNets, QueryOutcome, Relocalizer};
+use super::relocalizer::{PhotoSkipped, QueryNets, QueryOutcome, Relocalizer};
 use crate::features::ExtractorConfig;
 use crate::io::write_atomic;
 use crate::retrieval::GlobalNetConfig;
@@ -28,11 +28,13 @@ pub struct BatchQuery {
 
 /// Localizes every query with `threads` workers, each with an extractor of `extractor` and,
 /// for a map described by a network, that network (`global`); `progress` is called after each
-/// query. The outcomes are in input order. A photo that cannot be read is an error naming it.
+/// query. The outcomes are in input order. A photo that cannot be read or does not fit its
+/// camera is skipped with a warning naming it ([`QueryOutcome::skipped`]), as COLMAP skips an
+/// image it cannot read.
 ///
 /// # Errors
-/// The first failing query (unreadable image, model failure), or a model that cannot be
-/// opened or is not the map's.
+/// The first query failing for another reason (a network or OpenCV failure), or a model that
+/// cannot be opened or is not the map's.
 pub fn localize_all(
     relocalizer: &Relocalizer,
     extractor: &ExtractorConfig,
@@ -66,6 +68,19 @@ pub fn localize_all(
                     &q.camera,
                     q.prior.as_ref(),
                 );
+                let r = match r {
+                    Err(e) => match PhotoSkipped::of(&e, &q.spec.path) {
+                        Some(kind) => {
+                            tracing::warn!("photo skipped: {e}");
+                            Ok(QueryOutcome {
+                                skipped: Some(kind),
+                                ..QueryOutcome::default()
+                            })
+                        }
+                        None => Err(e),
+                    },
+                    ok => ok,
+                };
                 match r {
                     Ok(o) => {
                         if let Ok(mut v) = results.lock() {
@@ -102,10 +117,10 @@ pub const LOG_HEADER: &str = "name,t,localized,inliers,x,y,z,cluster_image,clust
 retrieval_rank,support_image,support_distance_m,support_angle_deg,position_sigma_m,\
 rejected_inliers,\
 rejected_x,rejected_y,keypoints,prior_candidates,clusters_tried,features_ms,global_ms,\
-retrieval_ms,matching_ms,pnp_ms,total_ms";
+retrieval_ms,matching_ms,pnp_ms,total_ms,skipped";
 
 /// Writes the per-query CSV log ([`LOG_HEADER`]) atomically; `t` empty when unknown, pose
-/// fields empty for an unlocalized query.
+/// fields empty for an unlocalized query, `skipped` the [`PhotoSkipped`] name of a skipped one.
 ///
 /// # Errors
 /// I/O errors naming `path`; queries and outcomes of different lengths.
@@ -127,7 +142,7 @@ pub fn write_log(path: &Path, queries: &[BatchQuery], outcomes: &[QueryOutcome])
             let tm = &o.times;
             writeln!(
                 w,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{}",
                 q.spec.name.replace(',', "_"),
                 opt(q.spec.t.map(|t| format!("{t:.6}"))),
                 u8::from(p.is_some()),
@@ -154,6 +169,7 @@ pub fn write_log(path: &Path, queries: &[BatchQuery], outcomes: &[QueryOutcome])
                 tm.matching_ms,
                 tm.pnp_ms,
                 tm.total_ms,
+                o.skipped.map_or("", PhotoSkipped::name),
             )
             .map_err(|e| Error::io(path, e))?;
         }

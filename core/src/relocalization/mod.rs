@@ -33,5 +33,7 @@ pub use map::{features_from_parts, DbImage, FeatureModelId, GlobalSource, Locali
 pub use pnp::{solve_pnp, PnpPose};
 pub use prior::{CentreIndex, PositionPrior};
 pub use queries::{check_photos_exist, read_clock_offset, read_query_list, QuerySpec};
-pub use relocalizer::{ClusterTrial, QueryNets, QueryOutcome, QueryPose, Relocalizer, StageTimes};
+pub use relocalizer::{
+    ClusterTrial, PhotoSkipped, QueryNets, QueryOutcome, QueryPose, Relocalizer, StageTimes,
+};
 pub use results::{read_results, write_results, LocalizedImage};

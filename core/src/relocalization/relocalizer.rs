@@ -156,6 +156,37 @@ pub struct QueryOutcome {
     pub prior_candidates: Option<usize>,
     /// Clusters tried, in order.
     pub clusters: Vec<ClusterTrial>,
+    /// Why the photo was skipped unprocessed (everything else empty then); `None` when it was
+    /// processed.
+    pub skipped: Option<PhotoSkipped>,
+}
+
+/// Why a photo was skipped: a fault of that photo alone, so a batch or a walk goes on without it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PhotoSkipped {
+    /// The file cannot be read or decoded (missing, truncated, not an image).
+    Unreadable,
+    /// Its aspect ratio is not its camera's ([`Error::CameraMismatch`]).
+    CameraMismatch,
+}
+
+impl PhotoSkipped {
+    /// The kind of `error` when it is about the photo at `photo` itself (it names that file);
+    /// `None` for any other error (the networks, the map), which must stop the work.
+    pub fn of(error: &Error, photo: &std::path::Path) -> Option<Self> {
+        (error.path() == Some(photo)).then_some(match error {
+            Error::CameraMismatch { .. } => Self::CameraMismatch,
+            _ => Self::Unreadable,
+        })
+    }
+
+    /// Its name in logs and summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Unreadable => "unreadable",
+            Self::CameraMismatch => "camera_mismatch",
+        }
+    }
 }
 
 /// Matches of the query against one database image: `(query keypoint, 3-D point index,

@@ -13,8 +13,8 @@ use reloc_pdr_core::features::ExtractorConfig;
 use reloc_pdr_core::fusion::observations::write_observations;
 use reloc_pdr_core::relocalization::{
     check_photos_exist, localize_all, median_p90, read_clock_offset, read_query_list, write_log,
-    write_results, BatchQuery, LocalizedImage, PnpConfig, PositionPrior, QueryCamera, QuerySpec,
-    RelocConfig, Relocalizer,
+    write_results, BatchQuery, LocalizedImage, PhotoSkipped, PnpConfig, PositionPrior, QueryCamera,
+    QuerySpec, RelocConfig, Relocalizer,
 };
 use reloc_pdr_core::retrieval::GlobalNetConfig;
 use reloc_pdr_core::trajectory::{read_tum, TumPose};
@@ -354,6 +354,19 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     )?;
     bar.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
+    let skipped = |kind| outcomes.iter().filter(|o| o.skipped == Some(kind)).count();
+    let (unreadable, mismatch) = (
+        skipped(PhotoSkipped::Unreadable),
+        skipped(PhotoSkipped::CameraMismatch),
+    );
+    if unreadable + mismatch == queries.len() {
+        bail!(
+            "{}: none of its {} photos could be used ({unreadable} unreadable, {mismatch} not \
+             fitting the camera; the warnings above name them)",
+            args.images.display(),
+            queries.len()
+        );
+    }
 
     let results: Vec<LocalizedImage> = queries
         .iter()
@@ -385,15 +398,21 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         .filter(|o| o.pose.is_none() && o.rejected.is_some())
         .count();
     println!(
-        "{}: {} of {} queries localized ({} more rejected by the aliasing check), log {}",
+        "{}: {} of {} queries localized ({} more rejected by the aliasing check; {unreadable} \
+         unreadable, {mismatch} not fitting the camera), log {}",
         args.out.display(),
         results.len(),
         n,
         rejected,
         log.display()
     );
+    // Stage times of the photos processed (a skipped one has none).
     let stage = |name: &str, f: &dyn Fn(&reloc_pdr_core::relocalization::StageTimes) -> f64| {
-        let v: Vec<f64> = outcomes.iter().map(|o| f(&o.times)).collect();
+        let v: Vec<f64> = outcomes
+            .iter()
+            .filter(|o| o.skipped.is_none())
+            .map(|o| f(&o.times))
+            .collect();
         let (m, p) = median_p90(&v);
         println!("  {name:<10} median {m:7.1} ms  p90 {p:7.1} ms");
     };
