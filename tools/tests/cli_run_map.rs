@@ -106,6 +106,7 @@ fn tiny_end_to_end_fused_rmse_bound() {
     );
     let out = dir.path().join("run");
     let obs = dir.path().join("obs.csv");
+    let factor_log = dir.path().join("factors.csv");
     let summary = dir.path().join("summary.json");
     let o = run_map(
         &sc.join("query"),
@@ -117,6 +118,8 @@ fn tiny_end_to_end_fused_rmse_bound() {
             "all",
             "--observations-out",
             p(&obs),
+            "--factor-log",
+            p(&factor_log),
             "--threads",
             "2",
         ],
@@ -143,6 +146,32 @@ fn tiny_end_to_end_fused_rmse_bound() {
     );
     assert!(ours < 0.5, "Ours RMSE {ours:.3} m");
     assert!(ours < pdr, "Ours {ours:.3} vs PDR {pdr:.3}");
+
+    // The live run's factor log replays through `fuse` to its paper-graph trajectory.
+    let fused = dir.path().join("fused.csv");
+    ok(
+        &run(&["fuse", "--factor-log", p(&factor_log), "--out", p(&fused)]),
+        "fuse the live factor log",
+    );
+    let columns = |path: &Path, skip: usize| -> Vec<[f64; 2]> {
+        std::fs::read_to_string(path)
+            .expect("csv")
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let f: Vec<f64> = l.split(',').map(|v| v.parse().expect("number")).collect();
+                [f[skip], f[skip + 1]]
+            })
+            .collect()
+    };
+    let (live_xy, fused_xy) = (columns(&out.join("ours-paper.csv"), 2), columns(&fused, 1));
+    assert_eq!(live_xy.len(), fused_xy.len());
+    let gap = live_xy
+        .iter()
+        .zip(&fused_xy)
+        .map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs()))
+        .fold(0.0, f64::max);
+    assert!(gap < 1e-5, "fuse replay {gap} m from the live paper graph");
 
     // Every fix carries the PnP geometry's sigma, and the fusion uses it.
     let fixes = reloc_pdr_core::fusion::read_observations(&obs)

@@ -38,6 +38,8 @@ pub struct LiveConfig {
     /// are back and fused (PDR waits; this emulates a relocalizer faster than the step rate).
     /// Without it (default) the replay runs as fast as PDR and the answers come back late.
     pub lockstep: bool,
+    /// Keep the factor log of [`Method::Paper`] (`run --map --factor-log`; default off).
+    pub record_factor_log: bool,
 }
 
 impl Default for LiveConfig {
@@ -47,6 +49,7 @@ impl Default for LiveConfig {
             align_fixes: true,
             prior: None,
             lockstep: false,
+            record_factor_log: false,
         }
     }
 }
@@ -216,6 +219,7 @@ pub fn run_live<L: PhotoLocalizer + 'static>(
     let fusion = super::prior::EstimatingFusion::spawn(
         fusion_config,
         methods,
+        live.record_factor_log,
         live.prior.map(|_| (prior_method, estimate.clone())),
     )?;
     let mut run = Run {

@@ -132,16 +132,18 @@ pub struct EstimatingFusion {
 }
 
 impl EstimatingFusion {
-    /// Starts the thread; `publish`: the method whose estimate to publish, and where.
+    /// Starts the thread; `record_log` as in [`Fusion::new`]; `publish`: the method whose
+    /// estimate to publish, and where.
     ///
     /// # Errors
     /// As [`Fusion::new`].
     pub fn spawn(
         config: &FusionConfig,
         methods: &[Method],
+        record_log: bool,
         publish: Option<(Method, SharedEstimate)>,
     ) -> Result<Self> {
-        let mut fusion = Fusion::new(config, methods, false)?;
+        let mut fusion = Fusion::new(config, methods, record_log)?;
         let (sender, receiver) = unbounded::<Event>();
         let handle = std::thread::Builder::new()
             .name("fusion".into())

@@ -259,6 +259,7 @@ pub fn run_map(
         align_fixes: !live_args.no_align_fixes,
         prior: live_args.prior.then(PriorConfig::default),
         lockstep: live_args.lockstep,
+        record_factor_log: args.factor_log.is_some(),
     };
     live.validate().context("live options")?;
 
