@@ -511,6 +511,8 @@ fn run_map_bad_input_fails_clearly_without_output() {
         &["--prior"][..],
         &["--early-stop-inliers", "70"],
         &["--matcher", "lighterglue"],
+        &["--top-k", "10"],
+        &["--photo-tolerance", "0.3"],
     ] {
         let mut argv = vec!["run", "--imu", p(&imu), "--out", p(&out)];
         argv.extend_from_slice(live);

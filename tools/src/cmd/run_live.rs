@@ -50,15 +50,15 @@ pub struct LiveArgs {
     /// photo goes; emulates a relocalizer that keeps up with the steps).
     #[arg(long)]
     pub lockstep: bool,
-    /// With --map: a step takes the photo nearest in time within this many seconds.
+    /// With --map: a step takes the photo nearest in time within this many seconds
+    /// (default 0.2).
     #[arg(
         long,
         value_parser = flag_values::non_negative,
         allow_negative_numbers = true,
-        value_name = "S",
-        default_value_t = 0.2
+        value_name = "S"
     )]
-    pub photo_tolerance: f64,
+    pub photo_tolerance: Option<f64>,
     /// With --map: keep each fix at its photo's time (default: moved to its step's time by the
     /// PDR motion between).
     #[arg(long)]
@@ -86,15 +86,14 @@ pub struct LiveArgs {
     /// With --map: the map's NetVLAD-style ONNX model, for maps built with --global netvlad.
     #[arg(long, value_name = "PATH")]
     pub global_model: Option<PathBuf>,
-    /// With --map: database images retrieved per photo.
+    /// With --map: database images retrieved per photo (default 10).
     #[arg(
         long,
         value_parser = flag_values::at_least_one,
         allow_negative_numbers = true,
-        value_name = "K",
-        default_value_t = 10
+        value_name = "K"
     )]
-    pub top_k: usize,
+    pub top_k: Option<usize>,
     /// With --map: largest scene cluster (a retrieved image and its most covisible images;
     /// default 10, and 6 with --prior).
     #[arg(
@@ -152,6 +151,8 @@ impl LiveArgs {
             ("--images", self.images.is_some()),
             ("--threads", self.threads != 1),
             ("--prior", self.prior),
+            ("--photo-tolerance", self.photo_tolerance.is_some()),
+            ("--top-k", self.top_k.is_some()),
             ("--lockstep", self.lockstep),
             ("--no-align-fixes", self.no_align_fixes),
             ("--observations-out", self.observations_out.is_some()),
@@ -255,7 +256,9 @@ pub fn run_map(
     check_fusion_outputs(args, &methods, &inputs, out, &extra)?;
     args.imu_read.check_rate(config)?;
     let live = LiveConfig {
-        photo_tolerance_s: live_args.photo_tolerance,
+        photo_tolerance_s: live_args
+            .photo_tolerance
+            .unwrap_or(LiveConfig::default().photo_tolerance_s),
         align_fixes: !live_args.no_align_fixes,
         prior: live_args.prior.then(PriorConfig::default),
         lockstep: live_args.lockstep,
@@ -287,10 +290,11 @@ pub fn run_map(
         },
     };
     let kind = lmap.feature_kind;
+    let defaults = RelocConfig::default();
     let mut reloc_config = RelocConfig {
-        top_k: live_args.top_k,
+        top_k: live_args.top_k.unwrap_or(defaults.top_k),
         match_cluster_points: live_args.match_cluster_points,
-        ..RelocConfig::default()
+        ..defaults
     };
     if let Some(n) = live_args.max_cluster {
         reloc_config.set_max_cluster(n);
