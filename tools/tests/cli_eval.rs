@@ -327,3 +327,51 @@ fn tum_reference_synchronised_by_acceleration_spikes() {
     assert!((rmse - 0.1).abs() < 2e-4, "{e}");
     assert_eq!(json["reference"]["format"], "tum");
 }
+
+#[test]
+fn association_options_of_the_other_association_are_refused() {
+    let f = Files::new();
+    let (out, markers, pdr) = (f.path("out"), f.path("markers.csv"), f.path("pdr.csv"));
+    for (extra, needle) in [
+        (
+            &["--t-max-diff", "0.5"][..],
+            "--t-max-diff applies to --associate nearest",
+        ),
+        (
+            &["--associate", "nearest", "--end-hold", "2"][..],
+            "--end-hold applies to --associate interpolate",
+        ),
+    ] {
+        let mut args: Vec<&Path> = vec![
+            "--reference".as_ref(),
+            &markers,
+            "--estimate".as_ref(),
+            &pdr,
+            "--out".as_ref(),
+            &out,
+        ];
+        args.extend(extra.iter().map(Path::new));
+        let o = run(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(needle),
+            "{extra:?}: {err}"
+        );
+        assert!(out_files(&out).is_empty(), "{extra:?}: output written");
+    }
+    // Each with its own association runs (the estimate is per step; nearest pairs the
+    // markers within the tolerance).
+    let o = run(&[
+        "--reference".as_ref(),
+        &markers,
+        "--estimate".as_ref(),
+        &pdr,
+        "--associate".as_ref(),
+        "nearest".as_ref(),
+        "--t-max-diff".as_ref(),
+        "0.5".as_ref(),
+        "--out".as_ref(),
+        &out,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

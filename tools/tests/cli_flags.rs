@@ -77,7 +77,7 @@ fn flags_outside_their_domain_are_refused_by_name() {
         ("run", &[], "--rate", "0", positive, "1e-3"),
         ("run", &[], "--rate", "nan", positive, "100"),
         ("calibrate", &[], "--rate", "-100", positive, "50"),
-        ("eval", &[], "--t-max-diff", "0", positive, "1e-6"),
+        ("eval", &["--associate", "nearest"], "--t-max-diff", "0", positive, "1e-6"),
         ("eval", &[], "--end-hold", "-1", non_negative, "0"),
         ("eval", &[], "--time-offset", "inf", "must be a finite number", "-2.5"),
         ("eval", &[], "--phone-ahead", "nan", non_negative, "0"),

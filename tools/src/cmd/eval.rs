@@ -86,14 +86,10 @@ pub struct Args {
     /// Association of estimate and reference points.
     #[arg(long, value_enum, default_value = "interpolate")]
     associate: AssociateArg,
-    /// Maximum time difference of a nearest-stamp pair, seconds (evo --t_max_diff).
-    #[arg(
-        long,
-        value_parser = flag_values::positive,
-        allow_negative_numbers = true,
-        default_value_t = EVO_DEFAULT_MAX_TIME_DIFF_S
-    )]
-    t_max_diff: f64,
+    /// With --associate nearest: maximum time difference of a pair, seconds (evo --t_max_diff;
+    /// default 0.01).
+    #[arg(long, value_parser = flag_values::positive, allow_negative_numbers = true)]
+    t_max_diff: Option<f64>,
     /// With --associate interpolate: a reference time at most this long after an estimate's last
     /// point takes that last position, seconds [default: 1 for marker references, 0 for TUM].
     #[arg(long, value_parser = flag_values::non_negative, allow_negative_numbers = true)]
@@ -141,6 +137,15 @@ pub struct Args {
 
 /// Runs the subcommand.
 pub fn execute(args: Args) -> anyhow::Result<()> {
+    match args.associate {
+        AssociateArg::Interpolate if args.t_max_diff.is_some() => {
+            bail!("--t-max-diff applies to --associate nearest (interpolate pairs every reference time)")
+        }
+        AssociateArg::Nearest if args.end_hold.is_some() => {
+            bail!("--end-hold applies to --associate interpolate")
+        }
+        _ => {}
+    }
     if !args.labels.is_empty() && args.labels.len() != args.estimates.len() {
         bail!(
             "{} --label for {} --estimate: give one label per estimate, in the same order",
@@ -184,7 +189,7 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
             AssociateArg::Interpolate => Association::Interpolate,
             AssociateArg::Nearest => Association::Nearest,
         },
-        max_time_diff_s: args.t_max_diff,
+        max_time_diff_s: args.t_max_diff.unwrap_or(EVO_DEFAULT_MAX_TIME_DIFF_S),
         end_hold_s: args.end_hold.unwrap_or(match reference.format {
             ReferenceFormat::Tum => 0.0,
             _ => DEFAULT_END_HOLD_S,
