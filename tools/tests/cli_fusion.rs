@@ -217,6 +217,25 @@ fn fusion_flags_need_observations() {
         .unwrap();
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--fusion needs --observations"));
+    // With observations, a graph model for a method without that graph does nothing.
+    let obs = dir.path().join("obs.csv");
+    std::fs::write(&obs, "t,x,y,z,qw,qx,qy,qz,inliers\n").unwrap();
+    for method in ["pdr", "dw", "all"] {
+        let o = bin()
+            .args(["run", "--imu", "none.csv", "--out"])
+            .arg(dir.path().join("t"))
+            .arg("--observations")
+            .arg(&obs)
+            .args(["--fusion", "heading", "--method", method])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            o.status.code() == Some(1)
+                && err.contains("--fusion chooses the graph of --method ours"),
+            "{method}: {err}"
+        );
+    }
 }
 
 /// Linear interpolation of a trajectory at time `t` (None outside it).

@@ -335,6 +335,12 @@ pub fn load_fusion_config(path: Option<&Path>) -> Result<FusionConfig> {
 /// # Errors
 /// When the `[fusion]` section of the config is invalid.
 pub fn fusion_setup(args: &Args) -> Result<(FusionConfig, Vec<Method>)> {
+    if args.fusion.is_some() && args.method != MethodArg::Ours {
+        bail!(
+            "--fusion chooses the graph of --method ours: --method pdr and dw use no graph, and \
+             --method all runs both"
+        );
+    }
     let mut fusion = load_fusion_config(args.config.as_deref())?;
     if let Some(model) = args.fusion {
         fusion.model = model;
