@@ -30,10 +30,15 @@ fn missing_map_and_bad_results_are_clear_errors() {
     assert!(!o.status.success());
     assert!(err.contains("r.txt:1") && err.contains("tz"), "{err}");
 
-    // A missing map; --prior-radius refused without --prior (its values: cli_flags).
+    // A missing map; --prior-radius refused without --prior (its values: cli_flags); a clock
+    // offset for a folder, whose photos have no times.
     for (extra, needle) in [
         (&[][..], "nope.db"),
         (&["--prior-radius", "3"], "--prior <PRIOR>"),
+        (
+            &["--camera-json", "camera.json"],
+            "--camera-json need photo times",
+        ),
     ] {
         let o = bin()
             .args(["localize", "--map"])

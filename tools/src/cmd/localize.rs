@@ -55,7 +55,7 @@ pub struct Args {
     #[arg(long)]
     observations: Option<PathBuf>,
     /// `camera.json` with `clock_offset_s` (IMU time = images.csv t − offset); default: the
-    /// one beside images.csv, else an offset of 0.
+    /// one beside images.csv, else an offset of 0. Needs an images.csv (photo times).
     #[arg(long)]
     camera_json: Option<PathBuf>,
     /// Position prior from a TUM trajectory in the map frame (e.g. a fused run), read at each
@@ -246,16 +246,19 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
         None => None,
     };
     let has_times = list.iter().all(|q| q.t.is_some());
+    if (args.observations.is_some() || args.prior.is_some() || args.camera_json.is_some())
+        && !has_times
+    {
+        bail!(
+            "--observations, --prior and --camera-json need photo times: give --images as an \
+             images.csv (t,file)"
+        );
+    }
     let offset = match (&args.camera_json, args.images.with_file_name("camera.json")) {
         (Some(p), _) => read_clock_offset(p)?,
         (None, beside) if has_times && beside.is_file() => read_clock_offset(&beside)?,
         _ => 0.0,
     };
-    if (args.observations.is_some() || args.prior.is_some()) && !has_times {
-        bail!(
-            "--observations and --prior need photo times: give --images as an images.csv (t,file)"
-        );
-    }
     let prior_traj = match &args.prior {
         Some(path) => {
             let traj = read_tum(path)?;
