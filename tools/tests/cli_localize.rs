@@ -30,6 +30,30 @@ fn missing_map_and_bad_results_are_clear_errors() {
     assert!(!o.status.success());
     assert!(err.contains("r.txt:1") && err.contains("tz"), "{err}");
 
+    // A map with a scenario does nothing without --align-map, which a COLMAP truth cannot use.
+    for (extra, needle) in [
+        (
+            &["--scenario", "S", "--map", "m.db"][..],
+            "--map serves --align-map only",
+        ),
+        (
+            &["--colmap", "M", "--align-map"],
+            "--align-map needs --scenario",
+        ),
+    ] {
+        let o = bin()
+            .args(["eval-loc", "--results"])
+            .arg(&res)
+            .args(extra)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(needle),
+            "{extra:?}: {err}"
+        );
+    }
+
     // A missing map; --prior-radius refused without --prior (its values: cli_flags); a clock
     // offset for a folder, whose photos have no times.
     for (extra, needle) in [

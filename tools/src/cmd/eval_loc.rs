@@ -45,6 +45,15 @@ pub struct Args {
 
 /// Runs the command.
 pub fn execute(args: Args) -> anyhow::Result<()> {
+    if args.align_map && args.scenario.is_none() {
+        bail!("--align-map needs --scenario (a COLMAP truth is moved by the map's own frame)");
+    }
+    if args.scenario.is_some() && args.map.is_some() && !args.align_map {
+        bail!(
+            "with --scenario, --map serves --align-map only (the truth is in the world frame): \
+             add --align-map, or leave --map out"
+        );
+    }
     let results = read_results(&args.results)?;
     let map = args.map.as_deref().map(Map::open).transpose()?;
     let (truth, align) = match (&args.scenario, &args.colmap) {
