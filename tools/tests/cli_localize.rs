@@ -4,7 +4,7 @@
 //! and identical poses with 1 and 2 workers.
 #![allow(clippy::unwrap_used)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn bin() -> Command {
@@ -54,79 +54,65 @@ fn missing_map_and_bad_results_are_clear_errors() {
         );
     }
 
-    // A missing map; --prior-radius refused without --prior (its values: cli_flags); a clock
-    // offset for a folder, whose photos have no times.
-    for (extra, needle) in [
-        (&[][..], "nope.db"),
-        (&["--prior-radius", "3"], "--prior <PRIOR>"),
-        (
-            &["--camera-json", "camera.json"],
-            "--camera-json need photo times",
-        ),
-    ] {
+    // `localize` against a map that does not exist: each case fails on its own input first,
+    // before the map is opened, and writes nothing.
+    let localize = |images: &Path, extra: &[&str]| {
         let o = bin()
             .args(["localize", "--map"])
             .arg(dir.path().join("nope.db"))
             .arg("--images")
-            .arg(dir.path().join("imgs"))
+            .arg(images)
             .arg("--out")
             .arg(&out)
             .args(extra)
             .output()
             .unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(
-            !o.status.success() && err.contains(needle) && !err.contains("panicked"),
-            "{extra:?}: {err}"
-        );
-        assert!(!out.exists());
-    }
-
-    // A photo listed but missing is named by its line before the map or any photo is read
-    // (the map here does not exist either).
-    let list = dir.path().join("images.csv");
-    std::fs::write(&list, "t,file\n0.5,imgs/a.png\n1.0,imgs/b.png\n").unwrap();
-    let o = bin()
-        .args(["localize", "--map"])
-        .arg(dir.path().join("nope.db"))
-        .arg("--images")
-        .arg(&list)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        !o.status.success() && err.contains("images.csv:3") && err.contains("`imgs/b.png`"),
-        "{err}"
-    );
-    assert!(!out.exists());
-
+        assert!(!out.exists(), "{extra:?}: output written");
+        (
+            o.status.success(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    let folder = dir.path().join("imgs");
+    // A photo listed but missing is named by its line.
+    let missing = dir.path().join("images.csv");
+    std::fs::write(&missing, "t,file\n0.5,imgs/a.png\n1.0,imgs/b.png\n").unwrap();
     // A prior whose times miss every photo (another walk or clock) would silently localize
-    // without it: refused, with both spans, before the map is read.
-    std::fs::write(&list, "t,file\n0.5,imgs/a.png\n1.0,imgs/a.png\n").unwrap();
+    // without it: refused with both spans.
+    let timed = dir.path().join("timed.csv");
+    std::fs::write(&timed, "t,file\n0.5,imgs/a.png\n1.0,imgs/a.png\n").unwrap();
     let prior = dir.path().join("prior.tum");
     std::fs::write(&prior, "100 0 0 0 0 0 0 1\n101 1 0 0 0 0 0 1\n").unwrap();
-    let o = bin()
-        .args(["localize", "--map"])
-        .arg(dir.path().join("nope.db"))
-        .arg("--images")
-        .arg(&list)
-        .arg("--prior")
-        .arg(&prior)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        !o.status.success()
-            && err.contains("no photo falls in its time span")
-            && err.contains("100.000..101.000 s")
-            && err.contains("0.500..1.000 s"),
-        "{err}"
-    );
-    assert!(!out.exists());
+    let prior = prior.to_str().unwrap();
+    let cases: [(&Path, &[&str], &[&str]); 5] = [
+        // The missing map itself.
+        (&folder, &[], &["nope.db"]),
+        // --prior-radius without --prior (its values: cli_flags).
+        (&folder, &["--prior-radius", "3"], &["--prior <PRIOR>"]),
+        // A clock offset for a folder, whose photos have no times.
+        (
+            &folder,
+            &["--camera-json", "camera.json"],
+            &["--camera-json need photo times"],
+        ),
+        (&missing, &[], &["images.csv:3", "`imgs/b.png`"]),
+        (
+            &timed,
+            &["--prior", prior],
+            &[
+                "no photo falls in its time span",
+                "100.000..101.000 s",
+                "0.500..1.000 s",
+            ],
+        ),
+    ];
+    for (images, extra, needles) in cases {
+        let (ok, err) = localize(images, extra);
+        assert!(
+            !ok && needles.iter().all(|n| err.contains(n)) && !err.contains("panicked"),
+            "{extra:?}: {err}"
+        );
+    }
 }
 
 #[test]
