@@ -139,7 +139,10 @@ pub struct Args {
 pub fn execute(args: Args) -> anyhow::Result<()> {
     match args.associate {
         AssociateArg::Interpolate if args.t_max_diff.is_some() => {
-            bail!("--t-max-diff applies to --associate nearest (interpolate pairs every reference time)")
+            bail!(
+                "--t-max-diff applies to --associate nearest (interpolate pairs every reference \
+                 time)"
+            )
         }
         AssociateArg::Nearest if args.end_hold.is_some() => {
             bail!("--end-hold applies to --associate interpolate")

@@ -160,9 +160,9 @@ pub fn execute(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Results are matched to the truth by name. `missing` are the names of the `results` results
-/// without truth, `example` a name of the truth: when no name has truth (names relative to
-/// another folder, the wrong scenario) it is an error, when some have none a warning.
+/// Results are matched to the truth by name. Of `results` results, `missing` name no truth
+/// (`example` is a name of the truth): when none has truth (names relative to another folder,
+/// the wrong scenario) it is an error, when some have none a warning.
 fn check_names(args: &Args, results: usize, missing: &[&str], example: &str) -> anyhow::Result<()> {
     let Some(first) = missing.first() else {
         return Ok(());

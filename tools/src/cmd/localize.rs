@@ -210,7 +210,8 @@ fn check_prior_span(
             (a.min(t), b.max(t))
         });
     let span = format!(
-        "it spans {:.3}..{:.3} s, the photos {lo:.3}..{hi:.3} s (IMU clock: list time - clock offset {offset} s)",
+        "it spans {:.3}..{:.3} s, the photos {lo:.3}..{hi:.3} s (IMU clock: list time - clock \
+         offset {offset} s)",
         first.t, last.t
     );
     if outside == times.len() {
@@ -220,7 +221,8 @@ fn check_prior_span(
         );
     }
     tracing::warn!(
-        "--prior {}: {outside} of {} photos fall outside its time span and go without a prior: {span}",
+        "--prior {}: {outside} of {} photos fall outside its time span and go without a prior: \
+         {span}",
         path.display(),
         times.len()
     );
