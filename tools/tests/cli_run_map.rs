@@ -322,18 +322,14 @@ fn tiny_end_to_end_fused_rmse_bound() {
         .take(3)
         .map(str::to_owned)
         .collect();
-    let mut rows: Vec<String> = bad.iter().chain(&good).map(|f| row_of(f)).collect();
-    rows.sort_by(|a, b| {
-        let t = |r: &str| {
-            r.split(',')
-                .next()
-                .and_then(|t| t.parse::<f64>().ok())
-                .unwrap_or(0.0)
-        };
-        t(a).total_cmp(&t(b))
-    });
-    let list = cut.join("mixed.csv");
-    std::fs::write(&list, format!("t,file\n{}\n", rows.join("\n"))).expect("write");
+    // A list of these photos' rows of images.csv.
+    let write_list = |name: &str, files: &[String]| {
+        let rows: Vec<String> = files.iter().map(|f| row_of(f)).collect();
+        let list = cut.join(name);
+        std::fs::write(&list, format!("t,file\n{}\n", rows.join("\n"))).expect("write");
+        list
+    };
+    let list = write_list("mixed.csv", &[bad.clone(), good].concat());
     let poses = cut.join("mixed_poses.txt");
     let o = run(&[
         "localize",
@@ -378,9 +374,7 @@ fn tiny_end_to_end_fused_rmse_bound() {
         "{poses_text}"
     );
     assert!(poses_text.lines().count() >= 2, "{poses_text}");
-    let only_bad = cut.join("bad.csv");
-    let bad_rows: Vec<String> = bad.iter().map(|f| row_of(f)).collect();
-    std::fs::write(&only_bad, format!("t,file\n{}\n", bad_rows.join("\n"))).expect("write");
+    let only_bad = write_list("bad.csv", &bad);
     let none = cut.join("bad_poses.txt");
     let o = run(&[
         "localize",
